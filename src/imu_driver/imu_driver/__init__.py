@@ -1,0 +1,1 @@
+"""imu_driver: see package.xml for what it holds."""

@@ -1,0 +1,1 @@
+"""rts_driver: see package.xml for what it holds."""

@@ -1,0 +1,1 @@
+"""rtsins_fusion: see package.xml for what it holds."""

@@ -1,0 +1,1 @@
+"""Bag input and output with rosbags (MCAP by default), independent of rclpy."""

@@ -1,0 +1,44 @@
+# Status of the tightly coupled RTS/INS error-state EKF after one measurement epoch.
+# Equation numbers refer to Thalmann & Neuner (2024), Applied Geomatics 16:933-949.
+
+# header.stamp: the epoch of the measurement that was processed; frame_id: the filter's frame.
+std_msgs/Header header
+
+# Filter phase: waiting (no data), leveling (static start), aligning (initialisation motion,
+# yaw not yet observable), tracking (ready), coasting (no RTS update recently).
+string PHASE_WAITING=waiting
+string PHASE_LEVELING=leveling
+string PHASE_ALIGNING=aligning
+string PHASE_TRACKING=tracking
+string PHASE_COASTING=coasting
+string phase
+# True when alignment is complete and the pose is fit for use.
+bool ready
+
+# Observation model used: "spherical" (eq. 13-17) or "cartesian" (eq. 9-10).
+string model
+
+# Names of the observations of this epoch, e.g. ["hz", "zenith", "distance"].
+string[] observation_names
+# Innovations (observed minus predicted), in the observation's unit (rad, m).
+float64[] innovation
+# Standard deviation of each innovation, same unit.
+float64[] innovation_sigma
+# Normalised innovation (w-test, eq. 19) for each observation, dimensionless.
+float64[] w_test
+# Critical value of the w-test (two-sided, from alpha0), dimensionless.
+float64 w_threshold
+# Local overall model test statistic (eq. 18), T / f (chi^2 over its degrees of freedom).
+float64 lom_statistic
+# Critical value of the LOM test for this epoch's degrees of freedom (Baarda harmonisation, eq. 20).
+float64 lom_threshold
+# True when the LOM test rejected the epoch.
+bool lom_rejected
+# Per observation: true when it was identified as an outlier and removed from the update.
+bool[] rejected
+
+# Counters since start.
+uint32 imu_samples
+uint32 updates
+uint32 rejected_observations
+uint32 rejected_inputs
