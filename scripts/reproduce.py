@@ -1,0 +1,33 @@
+"""`make reproduce`: run the papers' studies and write reports/ (full mode unless --quick)."""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+STUDIES = {
+    "fusion": "rtsins_fusion.studies.fusion_reproduction",
+    "calibration": "rtsins_fusion.calibration.study",
+}
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__)
+    parser.add_argument("--quick", action="store_true", help="fewer runs, coarser grids")
+    parser.add_argument("--only", choices=sorted(STUDIES), help="run one study")
+    args = parser.parse_args()
+    failed = 0
+    for name, module in STUDIES.items():
+        if args.only and name != args.only:
+            continue
+        out = ROOT / "reports" / name
+        out.mkdir(parents=True, exist_ok=True)
+        print(f"reproduce: {name} -> {out}", flush=True)
+        failed += int(importlib.import_module(module).run(out, quick=args.quick) != 0)
+    return 1 if failed else 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
