@@ -1,0 +1,80 @@
+"""`make bench`: run the benchmark scripts and write reports/bench/results.json.
+
+Each figure is the median of repeated runs (inside each benchmark), and the machine is named.
+Benchmarks are modules with `run() -> dict`; a missing or failing one is reported, not hidden.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import json
+import os
+import platform
+import sys
+import time
+import traceback
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+BENCHMARKS = {
+    "filter": "rtsins_fusion.bench_filter",
+    "monte_carlo": "rtsins_fusion.bench_monte_carlo",
+    "graph_and_offline": "rtsins_fusion.bench_graph",
+    "imu_driver": "imu_driver.bench",
+    "rts_driver": "rts_driver.bench",
+}
+
+
+def machine() -> dict:
+    """Name the machine the figures were measured on."""
+    cpu = platform.processor() or platform.machine()
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    return {
+        "host": platform.node(),
+        "cpu": cpu,
+        "cores": os.cpu_count(),
+        "python": sys.version.split()[0],
+        "platform": platform.platform(),
+    }
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__)
+    parser.add_argument("--only", choices=sorted(BENCHMARKS), action="append")
+    args = parser.parse_args()
+    results: dict = {"machine": machine(), "date_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ",
+                                                                        time.gmtime())}
+    failures = []
+    for name, module in BENCHMARKS.items():
+        if args.only and name not in args.only:
+            continue
+        print(f"bench: {name} ({module})", flush=True)
+        try:
+            figures = importlib.import_module(module).run()
+        except Exception:  # a broken benchmark is reported, the others still run
+            traceback.print_exc()
+            failures.append(name)
+            continue
+        # graph_and_offline returns the top-level keys "graph" and "offline" itself
+        if name == "graph_and_offline":
+            results.update(figures)
+        else:
+            results[name] = figures
+        print(json.dumps(figures, indent=2), flush=True)
+    results["failed"] = failures
+    out = ROOT / "reports" / "bench"
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "results.json").write_text(json.dumps(results, indent=2) + "\n")
+    print(f"bench: wrote {out / 'results.json'}; failed: {failures or 'none'}")
+    return 1 if failures else 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
