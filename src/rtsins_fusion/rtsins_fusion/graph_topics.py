@@ -1,0 +1,39 @@
+"""The graph's topics and their message types (the contract of docs/interfaces.md).
+
+Recorder and replay use this table to know the type of a contract topic before any publisher
+appears; the fusion node and offline processing use the same names.
+"""
+
+from __future__ import annotations
+
+IMU_TOPIC = "/imu/data"
+RTS_TOPIC = "/rts/observation"
+BUTTON_TOPIC = "/pole/button"
+ODOMETRY_TOPIC = "/fusion/odometry"
+TIP_TOPIC = "/fusion/tip"
+TIP_COVARIANCE_TOPIC = "/fusion/tip_covariance"
+STATUS_TOPIC = "/fusion/status"
+DIAGNOSTICS_TOPIC = "/diagnostics"
+CLOCK_TOPIC = "/clock"
+
+#: Inputs of the fusion (what a field recording must hold), then the button for measurements.
+INPUT_TOPICS: tuple[str, ...] = (IMU_TOPIC, RTS_TOPIC, BUTTON_TOPIC)
+#: What the fusion publishes (and the measurement node's results).
+OUTPUT_TOPICS: tuple[str, ...] = (
+    ODOMETRY_TOPIC, TIP_TOPIC, TIP_COVARIANCE_TOPIC, STATUS_TOPIC, DIAGNOSTICS_TOPIC,
+    "/measurement/point", "/measurement/path",
+)
+
+TOPIC_TYPES: dict[str, str] = {
+    IMU_TOPIC: "sensor_msgs/msg/Imu",
+    RTS_TOPIC: "rtsins_msgs/msg/RtsObservation",
+    BUTTON_TOPIC: "rtsins_msgs/msg/ButtonEvent",
+    ODOMETRY_TOPIC: "nav_msgs/msg/Odometry",
+    TIP_TOPIC: "geometry_msgs/msg/PointStamped",
+    TIP_COVARIANCE_TOPIC: "geometry_msgs/msg/PoseWithCovarianceStamped",
+    STATUS_TOPIC: "rtsins_msgs/msg/FilterStatus",
+    DIAGNOSTICS_TOPIC: "diagnostic_msgs/msg/DiagnosticArray",
+    "/measurement/point": "rtsins_msgs/msg/MeasuredPoint",
+    "/measurement/path": "nav_msgs/msg/Path",
+    CLOCK_TOPIC: "rosgraph_msgs/msg/Clock",
+}

@@ -1,0 +1,67 @@
+"""Run one rclpy node until Ctrl-C or SIGTERM, then close it cleanly; shared by our nodes."""
+
+from __future__ import annotations
+
+import importlib
+import sys
+from collections.abc import Callable
+from typing import Any
+
+import rclpy
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+
+
+def message_class(type_name: str) -> Any:
+    """Return the rclpy message class for ``pkg/msg/Name`` (no rosidl_runtime_py here).
+
+    Raises
+    ------
+    ValueError
+        For a name that is not of the form ``pkg/msg/Name`` or a type that cannot be imported.
+    """
+    parts = type_name.split("/")
+    if len(parts) != 3 or parts[1] != "msg":
+        raise ValueError(f"message type {type_name!r} is not of the form pkg/msg/Name")
+    try:
+        return getattr(importlib.import_module(f"{parts[0]}.msg"), parts[2])
+    except (ImportError, AttributeError) as exc:
+        raise ValueError(f"message type {type_name!r} is not available: {exc}") from exc
+
+
+def run_node(make_node: Callable[[], Node], args: list[str] | None = None) -> int:
+    """Create a node, spin it, and on Ctrl-C/SIGTERM call its ``close()`` (if any), then exit.
+
+    Parameters
+    ----------
+    make_node : callable
+        Builds the node (after ``rclpy.init``).
+    args : list of str, optional
+        Command line (default ``sys.argv``), ROS arguments included.
+
+    Returns
+    -------
+    int
+        0 after a requested stop, 1 when the node could not be created.
+    """
+    rclpy.init(args=sys.argv if args is None else args)
+    node: Node | None = None
+    code = 0
+    try:
+        try:
+            node = make_node()
+        except ValueError as exc:  # bad parameters or bag: a clear message, no traceback
+            print(f"error: {exc}", file=sys.stderr, flush=True)
+            code = 1
+        if node is not None:
+            rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            close = getattr(node, "close", None)
+            if close is not None:
+                close()
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return code
