@@ -1,0 +1,19 @@
+# Parameters of measurement_node (defaults; the node declares the same values).
+measurement_node:
+  ros__parameters:
+    # Durable log: points.csv + points.geojsonl (one directory per job; ~ is expanded).
+    log_directory: "~/smartpole/measurements"
+    static:
+      window_s: 1.0          # averaging window of a static point
+      settle_s: 0.3          # skipped after the trigger (the press jolts the pole)
+      still_radius_m: 0.01   # every epoch of the window within this of the window's mean
+      timeout_s: 10.0        # refuse the point when the tip is not still by then
+      min_samples: 5         # fewest filter epochs in a window
+      max_gap_s: 0.5         # a longer gap in the tip estimates restarts the window
+    path:
+      min_interval_s: 0.2    # at most one path point per 0.2 s
+      min_spacing_m: 0.0     # and at least this far from the previous one
+      publish_period_s: 1.0  # /measurement/path is republished at most this often
+    status_timeout_s: 2.0    # /fusion/status older than this counts as not ready
+    tilt_timeout_s: 0.5      # /fusion/odometry older than this: tilt unknown (NaN)
+    pole_axis_body: [0.0, 0.0, 1.0]  # pole direction (to the top) in base_link (FLU)

@@ -1,0 +1,1 @@
+"""The pole button: press classification (ROS-free) and the Raspberry Pi GPIO backend."""

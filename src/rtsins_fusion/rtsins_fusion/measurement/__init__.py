@@ -1,0 +1,1 @@
+"""Point and path measurement with the pole tip: averaging, paths, durable log (ROS-free)."""

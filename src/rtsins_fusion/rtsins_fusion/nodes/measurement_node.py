@@ -1,0 +1,398 @@
+"""Measurement node: static points and kinematic paths of the pole tip, logged durably.
+
+Thin adapter over ``rtsins_fusion.measurement`` (static_point, path_recorder,
+measurement_log). A short press on ``/pole/button`` or the ``/measurement/measure_point``
+service measures a static point; a long press or ``/measurement/set_path`` starts and stops
+a path. Every point is in the durable log (CSV + GeoJSON Lines, fsynced) before it is
+published on ``/measurement/point`` or acknowledged by a service.
+
+Subscribes ``/pole/button``, ``/fusion/tip_covariance`` (the tip and its covariance),
+``/fusion/status`` (ready), ``/fusion/odometry`` (orientation, for the tilt only).
+Publishes ``/measurement/point``, ``/measurement/path`` (the active path's tip points),
+``/diagnostics`` (counters of points, refusals and rejected inputs).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections import Counter
+from pathlib import Path as FilePath
+
+import numpy as np
+from builtin_interfaces.msg import Time
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import PoseStamped, PoseWithCovarianceStamped
+from nav_msgs.msg import Odometry, Path
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
+from rclpy.task import Future
+
+from rtsins_fusion.graph_topics import (
+    BUTTON_TOPIC,
+    DIAGNOSTICS_TOPIC,
+    ODOMETRY_TOPIC,
+    STATUS_TOPIC,
+    TIP_COVARIANCE_TOPIC,
+)
+from rtsins_fusion.measurement.measurement_log import LoggedPoint, MeasurementLog
+from rtsins_fusion.measurement.path_recorder import PathConfig, PathRecorder
+from rtsins_fusion.measurement.static_point import StaticConfig, StaticPointAverager
+from rtsins_fusion.measurement.tip_sample import (
+    TipMeasurement,
+    TipSample,
+    pole_tilt_rad,
+    sample_problem,
+)
+from rtsins_fusion.nodes.node_runner import run_node
+from rtsins_msgs.msg import ButtonEvent, FilterStatus, MeasuredPoint
+from rtsins_msgs.srv import MeasurePoint, SetPath
+
+# announcements are kept for late subscribers (a UI that connects after the point)
+ANNOUNCE_QOS = QoSProfile(
+    depth=100, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL
+)
+PATH_QOS = QoSProfile(
+    depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL
+)
+BUTTON_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+
+
+def stamp_s(stamp: Time) -> float:
+    """Return a ROS time as float seconds."""
+    return stamp.sec + stamp.nanosec * 1e-9
+
+
+def to_stamp(t_s: float) -> Time:
+    """Return float seconds as a ROS time (ns resolution)."""
+    sec, nanosec = divmod(round(t_s * 1e9), 1_000_000_000)
+    return Time(sec=int(sec), nanosec=int(nanosec))
+
+
+def to_message(point: LoggedPoint) -> MeasuredPoint:
+    """Return the logged point as a MeasuredPoint message."""
+    m = point.measurement
+    msg = MeasuredPoint()
+    msg.header.stamp = to_stamp(m.mid_s)
+    msg.header.frame_id = point.frame_id
+    msg.id = point.id
+    msg.label = point.label
+    msg.mode = MeasuredPoint.MODE_STATIC if point.mode == "static" else MeasuredPoint.MODE_KINEMATIC
+    msg.position.x, msg.position.y, msg.position.z = (float(v) for v in m.position_m)
+    msg.covariance = [float(v) for v in m.covariance_m2.ravel()]
+    msg.sample_count = m.sample_count
+    msg.tilt_rad = float(m.tilt_rad)
+    msg.start_time = to_stamp(m.start_s)
+    msg.end_time = to_stamp(m.end_s)
+    msg.path_id = point.path_id
+    return msg
+
+
+class PendingPoint:
+    """A static measurement in progress, and who waits for it."""
+
+    def __init__(self, averager: StaticPointAverager, label: str, future: Future | None) -> None:
+        self.averager = averager
+        self.label = label
+        self.future = future
+
+    def resolve(self, success: bool, message: str, point: MeasuredPoint | None) -> None:
+        """Tell the waiting service call, if any."""
+        if self.future is not None and not self.future.done():
+            self.future.set_result((success, message, point))
+
+
+class MeasurementNode(Node):
+    """Point and path measurement over the fusion's tip estimate."""
+
+    def __init__(self) -> None:
+        super().__init__("measurement_node")
+        p = self.declare_parameter
+        log_directory = p("log_directory", "~/smartpole/measurements").value
+        self.static_config = StaticConfig(
+            window_s=p("static.window_s", 1.0).value,
+            settle_s=p("static.settle_s", 0.3).value,
+            still_radius_m=p("static.still_radius_m", 0.01).value,
+            timeout_s=p("static.timeout_s", 10.0).value,
+            min_samples=p("static.min_samples", 5).value,
+            max_gap_s=p("static.max_gap_s", 0.5).value,
+        )
+        self.path_config = PathConfig(
+            min_interval_s=p("path.min_interval_s", 0.2).value,
+            min_spacing_m=p("path.min_spacing_m", 0.0).value,
+        )
+        self.path_publish_period_s = float(p("path.publish_period_s", 1.0).value)
+        self.status_timeout_s = float(p("status_timeout_s", 2.0).value)
+        self.tilt_timeout_s = float(p("tilt_timeout_s", 0.5).value)
+        self.pole_axis_body = np.array(p("pole_axis_body", [0.0, 0.0, 1.0]).value, dtype=float)
+
+        self.log = MeasurementLog(log_directory)
+        self.counters: Counter[str] = Counter()
+        if self.log.torn_lines or self.log.repaired_features or self.log.unreadable_rows:
+            self.get_logger().warning(
+                f"log repaired at start: {self.log.torn_lines} torn last lines kept in *.torn, "
+                f"{self.log.repaired_features} GeoJSON features re-created from the CSV, "
+                f"{self.log.unreadable_rows} unreadable CSV rows left in place"
+            )
+        self.get_logger().info(
+            f"logging to {FilePath(self.log.directory).resolve()}; next point {self.log.next_id}"
+        )
+
+        self._status: FilterStatus | None = None
+        self._status_mono_s = -math.inf
+        self._tilt_rad = math.nan
+        self._tilt_mono_s = -math.inf
+        self._pending: PendingPoint | None = None
+        self._paths = PathRecorder(self.path_config)
+        self._path_msg = Path()
+        self._path_dirty = False
+        self._path_published_mono_s = -math.inf
+
+        self.point_pub = self.create_publisher(MeasuredPoint, "/measurement/point", ANNOUNCE_QOS)
+        self.path_pub = self.create_publisher(Path, "/measurement/path", PATH_QOS)
+        self.diag_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, 10)
+        sensor = qos_profile_sensor_data  # best effort matches reliable publishers too
+        self.create_subscription(ButtonEvent, BUTTON_TOPIC, self._on_button, BUTTON_QOS)
+        self.create_subscription(
+            PoseWithCovarianceStamped, TIP_COVARIANCE_TOPIC, self._on_tip, sensor
+        )
+        self.create_subscription(FilterStatus, STATUS_TOPIC, self._on_status, sensor)
+        self.create_subscription(Odometry, ODOMETRY_TOPIC, self._on_odometry, sensor)
+        self.create_service(MeasurePoint, "/measurement/measure_point", self._on_measure_point)
+        self.create_service(SetPath, "/measurement/set_path", self._on_set_path)
+        self.create_timer(0.1, self._on_tick)
+        self.create_timer(1.0, self._publish_diagnostics)
+
+    # -- inputs ---------------------------------------------------------------------------
+    def _ready(self) -> tuple[bool, str]:
+        """Return whether the filter is fit for measuring, and why not."""
+        if self._status is None:
+            return False, "filter not ready: no /fusion/status received"
+        age_s = time.monotonic() - self._status_mono_s
+        if age_s > self.status_timeout_s:
+            return False, f"filter not ready: last /fusion/status {age_s:.1f} s ago"
+        if not self._status.ready:
+            return False, f"filter not ready (phase {self._status.phase or 'unknown'})"
+        return True, ""
+
+    def _on_status(self, msg: FilterStatus) -> None:
+        self._status = msg
+        self._status_mono_s = time.monotonic()
+
+    def _on_odometry(self, msg: Odometry) -> None:
+        q = msg.pose.pose.orientation
+        self._tilt_rad = pole_tilt_rad(np.array([q.x, q.y, q.z, q.w]), self.pole_axis_body)
+        self._tilt_mono_s = time.monotonic()
+
+    def _on_tip(self, msg: PoseWithCovarianceStamped) -> None:
+        position = msg.pose.pose.position
+        cov = np.array(msg.pose.covariance, dtype=float).reshape(6, 6)[:3, :3]
+        fresh_tilt = time.monotonic() - self._tilt_mono_s <= self.tilt_timeout_s
+        sample = TipSample(
+            t_s=stamp_s(msg.header.stamp),
+            tip_m=np.array([position.x, position.y, position.z], dtype=float),
+            covariance_m2=cov,
+            tilt_rad=self._tilt_rad if fresh_tilt else math.nan,
+        )
+        problem = sample_problem(sample)
+        if problem is not None:
+            self._reject(f"tip: {problem}")
+            return
+        ready, _ = self._ready()
+        if not ready:
+            self.counters["tip epochs while not ready"] += 1
+            if self._pending is not None:
+                self._pending.averager.restart()
+            return
+        frame_id = msg.header.frame_id or "rts_enu"
+        if self._pending is not None:
+            result = self._pending.averager.add(sample)
+            if result is not None:
+                self._finish_point(result, frame_id)
+        point = self._paths.add(sample)
+        if point is not None:
+            self._record_path_point(point, frame_id)
+
+    def _on_button(self, msg: ButtonEvent) -> None:
+        if msg.kind == ButtonEvent.SHORT_PRESS:
+            refusal = self._start_point("", 0.0, None)
+            if refusal:
+                self.counters["refused points"] += 1
+                self.get_logger().warning(f"short press: no point measured: {refusal}")
+        elif msg.kind == ButtonEvent.LONG_PRESS:
+            success, message, _, _ = self._toggle_path(self._paths.active is None, "")
+            log = self.get_logger().info if success else self.get_logger().warning
+            log(f"long press: {message}")
+        else:
+            self._reject(f"button: unknown kind {msg.kind}")
+
+    def _reject(self, reason: str) -> None:
+        """Count a rejected input; say so once per reason (then in diagnostics)."""
+        self.counters[f"rejected {reason}"] += 1
+        if self.counters[f"rejected {reason}"] == 1:
+            self.get_logger().warning(f"rejected input: {reason} (counted in /diagnostics)")
+
+    # -- static points --------------------------------------------------------------------
+    def _now_s(self) -> float:
+        return self.get_clock().now().nanoseconds * 1e-9
+
+    def _start_point(self, label: str, window_s: float, future: Future | None) -> str:
+        """Start a static point; return a refusal message, or "" when it started."""
+        if self._pending is not None:
+            return "a point measurement is already in progress"
+        ready, why = self._ready()
+        if not ready:
+            return why
+        if not math.isfinite(window_s) or window_s < 0.0:
+            return f"window_s must be >= 0 (0 = default), got {window_s}"
+        config = self.static_config.with_window(window_s)
+        averager = StaticPointAverager(config, self._now_s())
+        self._pending = PendingPoint(averager, label, future)
+        self.get_logger().info(
+            f"measuring point {self.log.next_id}: hold the pole still for {config.window_s:g} s"
+        )
+        return ""
+
+    def _finish_point(self, result: TipMeasurement, frame_id: str) -> None:
+        pending, self._pending = self._pending, None
+        assert pending is not None
+        try:
+            logged = self.log.append("static", result, label=pending.label, frame_id=frame_id)
+        except (OSError, ValueError) as exc:
+            self.counters["log write failures"] += 1
+            message = f"point not measured: could not write the log: {exc}"
+            self.get_logger().error(message)
+            pending.resolve(False, message, None)
+            return
+        msg = to_message(logged)
+        self.point_pub.publish(msg)  # after the fsync: what is announced is on disk
+        self.counters["static points"] += 1
+        sigma_mm = 1e3 * np.sqrt(np.diag(result.covariance_m2))
+        self.get_logger().info(
+            f"point {logged.id} measured: x {msg.position.x:.4f} y {msg.position.y:.4f} "
+            f"z {msg.position.z:.4f} m, sigma {sigma_mm[0]:.1f}/{sigma_mm[1]:.1f}/"
+            f"{sigma_mm[2]:.1f} mm, {result.sample_count} epochs"
+        )
+        pending.resolve(True, f"point {logged.id} measured", msg)
+
+    def _on_tick(self) -> None:
+        if self._pending is not None:
+            failure = self._pending.averager.failure(self._now_s())
+            if failure is not None:
+                pending, self._pending = self._pending, None
+                self.counters["refused points"] += 1
+                self.get_logger().warning(f"no point measured: {failure}")
+                pending.resolve(False, failure, None)
+        due = time.monotonic() - self._path_published_mono_s >= self.path_publish_period_s
+        if self._path_dirty and due:
+            self._publish_path()
+
+    async def _on_measure_point(
+        self, request: MeasurePoint.Request, response: MeasurePoint.Response
+    ) -> MeasurePoint.Response:
+        future = Future()
+        refusal = self._start_point(request.label, request.window_s, future)
+        if refusal:
+            self.counters["refused points"] += 1
+            response.success, response.message = False, refusal
+            return response
+        success, message, point = await future
+        response.success, response.message = success, message
+        if point is not None:
+            response.point = point
+        return response
+
+    # -- paths ----------------------------------------------------------------------------
+    def _toggle_path(self, active: bool, label: str) -> tuple[bool, str, int, int]:
+        """Start or stop a path; return (success, message, path_id, point_count)."""
+        if active:
+            if self._paths.active is not None:
+                return False, f"path {self._paths.active.path_id} is already active", 0, 0
+            ready, why = self._ready()
+            if not ready:
+                self.counters["refused paths"] += 1
+                return False, f"path not started: {why}", 0, 0
+            path = self._paths.start(self.log.new_path_id(), label)
+            self._path_msg = Path()
+            self._path_dirty = True
+            return True, f"path {path.path_id} started", path.path_id, 0
+        if self._paths.active is None:
+            return False, "no path is active", 0, 0
+        path = self._paths.stop()
+        self.counters["paths"] += 1
+        self._publish_path()
+        count = len(path.points)
+        return True, f"path {path.path_id} stopped with {count} points", path.path_id, count
+
+    def _record_path_point(self, point: TipMeasurement, frame_id: str) -> None:
+        path = self._paths.active
+        assert path is not None
+        try:
+            logged = self.log.append(
+                "kinematic", point, label=path.label, path_id=path.path_id, frame_id=frame_id
+            )
+        except (OSError, ValueError) as exc:
+            self.counters["log write failures"] += 1
+            self.get_logger().error(f"path point not recorded: could not write the log: {exc}")
+            return
+        self._paths.commit(point)
+        msg = to_message(logged)
+        self.point_pub.publish(msg)
+        self.counters["path points"] += 1
+        pose = PoseStamped()
+        pose.header = msg.header
+        pose.pose.position = msg.position
+        pose.pose.orientation.w = 1.0
+        self._path_msg.header = msg.header
+        self._path_msg.poses.append(pose)
+        self._path_dirty = True
+
+    def _publish_path(self) -> None:
+        self.path_pub.publish(self._path_msg)
+        self._path_dirty = False
+        self._path_published_mono_s = time.monotonic()
+
+    def _on_set_path(
+        self, request: SetPath.Request, response: SetPath.Response
+    ) -> SetPath.Response:
+        success, message, path_id, count = self._toggle_path(request.active, request.label)
+        response.success, response.message = success, message
+        response.path_id, response.point_count = path_id, count
+        self.get_logger().info(f"set_path: {message}")
+        return response
+
+    # -- diagnostics ----------------------------------------------------------------------
+    def _publish_diagnostics(self) -> None:
+        ready, why = self._ready()
+        status = DiagnosticStatus(name="measurement_node: log", hardware_id=str(self.log.directory))
+        failures = self.counters["log write failures"]
+        status.level = DiagnosticStatus.ERROR if failures else DiagnosticStatus.OK
+        status.message = "log write failures" if failures else ("ready" if ready else why)
+        values = {"next point id": self.log.next_id, **self.counters}
+        if self._paths.active is not None:
+            values["active path"] = self._paths.active.path_id
+        status.values = [KeyValue(key=k, value=str(v)) for k, v in values.items()]
+        array = DiagnosticArray(status=[status])
+        array.header.stamp = self.get_clock().now().to_msg()
+        self.diag_pub.publish(array)
+
+    def close(self) -> None:
+        """Release the log's lock (called by the runner before the node is destroyed)."""
+        self.log.close()
+
+
+def make_node() -> MeasurementNode:
+    """Create the node; a log it cannot own or read is a clear start-up error."""
+    try:
+        return MeasurementNode()
+    except (RuntimeError, OSError) as exc:
+        raise ValueError(str(exc)) from exc
+
+
+def main(args: list[str] | None = None) -> int:
+    """Run the measurement node until Ctrl-C or SIGTERM."""
+    return run_node(make_node, args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
