@@ -1,0 +1,89 @@
+"""The host clock's NTP discipline as the kernel sees it (adjtimex, read-only).
+
+``adjtimex`` with ``modes = 0`` only reads, so it needs no privilege. The kernel reports the
+clock state, the STA_UNSYNC flag that ntpd/chrony clear once they discipline the clock, and
+their estimated and maximum error.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import ctypes.util
+from dataclasses import dataclass
+
+STA_UNSYNC = 0x0040
+TIME_ERROR = 5
+_STATES = {
+    0: "TIME_OK",
+    1: "TIME_INS",
+    2: "TIME_DEL",
+    3: "TIME_OOP",
+    4: "TIME_WAIT",
+    5: "TIME_ERROR",
+}
+
+
+class _Timeval(ctypes.Structure):
+    _fields_ = [("tv_sec", ctypes.c_long), ("tv_usec", ctypes.c_long)]
+
+
+class _Timex(ctypes.Structure):
+    # struct timex of <sys/timex.h> (glibc, 64-bit and 32-bit long alike)
+    _fields_ = [
+        ("modes", ctypes.c_uint),
+        ("offset", ctypes.c_long),
+        ("freq", ctypes.c_long),
+        ("maxerror", ctypes.c_long),
+        ("esterror", ctypes.c_long),
+        ("status", ctypes.c_int),
+        ("constant", ctypes.c_long),
+        ("precision", ctypes.c_long),
+        ("tolerance", ctypes.c_long),
+        ("time", _Timeval),
+        ("tick", ctypes.c_long),
+        ("ppsfreq", ctypes.c_long),
+        ("jitter", ctypes.c_long),
+        ("shift", ctypes.c_int),
+        ("stabil", ctypes.c_long),
+        ("jitcnt", ctypes.c_long),
+        ("calcnt", ctypes.c_long),
+        ("errcnt", ctypes.c_long),
+        ("stbcnt", ctypes.c_long),
+        ("tai", ctypes.c_int),
+        ("_reserved", ctypes.c_int * 11),
+    ]
+
+
+@dataclass
+class NtpStatus:
+    """Kernel clock discipline state."""
+
+    available: bool
+    synchronised: bool = False
+    state: str = "unknown"
+    estimated_error_s: float = float("nan")
+    maximum_error_s: float = float("nan")
+    frequency_ppm: float = float("nan")
+    error: str = ""
+
+
+def read_ntp_status() -> NtpStatus:
+    """Read the kernel's clock discipline state; never raises."""
+    try:
+        libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6", use_errno=True)
+        timex = _Timex()
+        timex.modes = 0
+        state = libc.adjtimex(ctypes.byref(timex))
+    except (OSError, AttributeError) as exc:
+        return NtpStatus(available=False, error=str(exc))
+    if state < 0:
+        return NtpStatus(available=False, error=f"adjtimex errno {ctypes.get_errno()}")
+    return NtpStatus(
+        available=True,
+        synchronised=state != TIME_ERROR and not (timex.status & STA_UNSYNC),
+        state=_STATES.get(state, str(state)),
+        estimated_error_s=timex.esterror * 1e-6,
+        maximum_error_s=timex.maxerror * 1e-6,
+        # freq is ppm scaled by 2^16
+        frequency_ppm=timex.freq / 65536.0,
+    )
