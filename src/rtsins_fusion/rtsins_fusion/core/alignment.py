@@ -1,0 +1,145 @@
+"""Initial alignment: static leveling, then yaw from the initialisation motion.
+
+Roll and pitch come from leveling on the static start (mean specific force, see
+:func:`rtsins_fusion.core.tip.level`), the gyro bias from the mean rate of the same window.
+Yaw is not observable at rest; it is found from the motion itself with a bank of K filters
+(a Gaussian sum) whose yaw hypotheses cover the circle (``2 pi k / K``, each with a
+standard deviation of half the spacing). All K run the same RTS updates; each accumulates the
+log-likelihood of its innovations. The horizontal accelerations of the eight-shaped
+initialisation make the wrong hypotheses predict prism motion in the wrong direction, so
+their likelihood collapses within the first eight; the bank is ready when the hypotheses
+that agree with the best one (within 3 sigma of its yaw) carry the configured weight and its
+yaw standard deviation is below the configured limit.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+
+import numpy as np
+
+from rtsins_fusion.core.config import FusionConfig
+from rtsins_fusion.core.filter import BatchEKF, ImuNoise, initial_covariance
+from rtsins_fusion.core.frames import euler_to_matrix, matrix_to_euler, wrap_pi
+from rtsins_fusion.core.strapdown import earth_rate_l, gravity_l
+from rtsins_fusion.core.tip import level
+
+
+class StaticDetector:
+    """Sliding window over IMU samples: is the pole at rest, and what does leveling give."""
+
+    def __init__(self, window_s: float, accel_tol_m_s2: float, gyro_tol_rad_s: float) -> None:
+        self.window_s = window_s
+        self.accel_tol = accel_tol_m_s2
+        self.gyro_tol = gyro_tol_rad_s
+        self._t: deque[float] = deque()
+        self._g: deque[np.ndarray] = deque()
+        self._a: deque[np.ndarray] = deque()
+
+    def add(self, t_s: float, gyro: np.ndarray, accel: np.ndarray) -> None:
+        """Append a sample and drop those older than the window."""
+        self._t.append(t_s)
+        self._g.append(gyro)
+        self._a.append(accel)
+        while self._t and self._t[0] < t_s - self.window_s:
+            self._t.popleft()
+            self._g.popleft()
+            self._a.popleft()
+
+    def full(self) -> bool:
+        """The window spans (almost) its length."""
+        return len(self._t) > 2 and self._t[-1] - self._t[0] >= 0.95 * self.window_s
+
+    def static(self) -> bool:
+        """Per-axis standard deviations of accel and gyro below their tolerances."""
+        if len(self._t) < 3:
+            return False
+        a = np.array(self._a)
+        g = np.array(self._g)
+        return bool(
+            np.all(a.std(axis=0) < self.accel_tol) and np.all(g.std(axis=0) < self.gyro_tol)
+        )
+
+    def leveling(self) -> tuple[float, float, np.ndarray]:
+        """Roll, pitch (rad) and gyro bias (rad/s) from the window means."""
+        roll, pitch = level(np.mean(np.array(self._a), axis=0))
+        return roll, pitch, np.mean(np.array(self._g), axis=0)
+
+
+def imu_noise(config: FusionConfig) -> ImuNoise:
+    """The filter's IMU model from the configuration (F-Table 1)."""
+    return ImuNoise(
+        config.accel_noise_m_s2_sqrt_hz,
+        config.gyro_noise_rad_s_sqrt_hz,
+        config.accel_bias_instability_m_s2,
+        config.gyro_bias_instability_rad_s,
+    )
+
+
+def make_filter(
+    C: np.ndarray,
+    r: np.ndarray,
+    bg: np.ndarray,
+    P: np.ndarray,
+    t_s: float,
+    config: FusionConfig,
+) -> BatchEKF:
+    """A batch of filters at rest (v = 0, accel bias 0) with the configured models."""
+    n = C.shape[0]
+    omega_ie = (
+        earth_rate_l(config.latitude_rad, config.alpha0_orientation_rad)
+        if config.earth_rotation
+        else None
+    )
+    return BatchEKF(
+        C, np.zeros((n, 3)), r, np.zeros((n, 3)), np.broadcast_to(bg, (n, 3)), P, t_s,
+        imu_noise(config), gravity_l(config.gravity), omega_ie,
+    )
+
+
+def yaw_bank(
+    roll_rad: float,
+    pitch_rad: float,
+    gyro_bias_rad_s: np.ndarray,
+    prism_l_m: np.ndarray,
+    t_s: float,
+    config: FusionConfig,
+) -> BatchEKF:
+    """Bank of ``config.yaw_hypotheses`` filters with yaws spread over the circle."""
+    k = config.yaw_hypotheses
+    yaws = 2.0 * math.pi * np.arange(k) / k
+    C = euler_to_matrix(np.full(k, roll_rad), np.full(k, pitch_rad), yaws)
+    r = prism_l_m[None, :] - C @ config.lever_arm
+    sigma_yaw = math.pi / k if k > 1 else math.pi
+    P0 = initial_covariance(
+        np.array([config.init_sigma_roll_pitch_rad, config.init_sigma_roll_pitch_rad, sigma_yaw]),
+        config.init_sigma_velocity_m_s,
+        config.init_sigma_position_m,
+        config.init_sigma_accel_bias_m_s2,
+        config.init_sigma_gyro_bias_rad_s,
+    )
+    # the prism is observed at this epoch: the IMU position inherits the lever-arm error
+    return make_filter(C, r, gyro_bias_rad_s, np.broadcast_to(P0, (k, 15, 15)), t_s, config)
+
+
+def log_likelihood(d: np.ndarray, D: np.ndarray, D_inv: np.ndarray) -> np.ndarray:
+    """Gaussian log-likelihood of innovations d with covariance D, (N,)."""
+    _, logdet = np.linalg.slogdet(D)
+    maha = np.einsum("ni,nij,nj->n", d, D_inv, d)
+    return -0.5 * (maha + logdet + d.shape[1] * math.log(2.0 * math.pi))
+
+
+def bank_state(
+    ekf: BatchEKF, log_weights: np.ndarray, config: FusionConfig
+) -> tuple[int, float, bool]:
+    """Best hypothesis, the weight of those agreeing with it, and whether the bank is ready."""
+    w = np.exp(log_weights - np.max(log_weights))
+    w /= w.sum()
+    best = int(np.argmax(w))
+    yaws = matrix_to_euler(ekf.C)[:, 2]
+    sd_best = math.sqrt(ekf.P[best, 2, 2])
+    agree = np.abs(wrap_pi(yaws - yaws[best])) < max(3.0 * sd_best, 1e-3)
+    weight = float(w[agree].sum())
+    ready = weight >= config.yaw_bank_ready_weight and sd_best <= config.yaw_ready_sd_rad
+    return best, weight, ready

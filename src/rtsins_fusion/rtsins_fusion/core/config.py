@@ -1,0 +1,133 @@
+"""Parameters of the fusion (the YAML of the fusion node), with paper defaults.
+
+Defaults are the paper's simulation values: lever arm and pole of Sect. "Simulation studies",
+IMU noise of F-Table 1, RTS sigmas (sigma_D 3 mm, sigma_R,zeta 0.3 mgon, sigma_ATR 1.8 mm),
+alpha0 = 0.2 % and beta = 20 % (F-eq 20).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+G0_M_S2 = 9.80665
+DEG = math.pi / 180.0
+MGON = math.pi / 200.0 / 1000.0
+
+MODELS = ("spherical", "cartesian")
+
+
+def _vec(x: Any, name: str) -> tuple[float, float, float]:
+    arr = np.asarray(x, dtype=float).reshape(-1)
+    if arr.shape != (3,) or not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name} must be 3 finite numbers, got {x!r}")
+    return (float(arr[0]), float(arr[1]), float(arr[2]))
+
+
+@dataclass
+class FusionConfig:
+    """All fusion parameters; SI units, angles in rad unless the name says otherwise."""
+
+    # geometry (body FRD): IMU -> prism (F-eq 9) and IMU -> pole tip (F-eq C16)
+    lever_arm_m: tuple[float, float, float] = (-0.002, -0.012, -0.238)
+    tip_vector_m: tuple[float, float, float] = (-0.002, -0.012, 1.162)
+    # IMU stochastic model (F-Table 1): white noise and bias instability (random walk) PSDs
+    accel_noise_m_s2_sqrt_hz: float = 160e-6 * G0_M_S2
+    gyro_noise_rad_s_sqrt_hz: float = 1e-2 * DEG
+    accel_bias_instability_m_s2: float = 1.5e-4
+    gyro_bias_instability_rad_s: float = 2.5e-3 * DEG
+    # initial uncertainty of the alignment
+    init_sigma_roll_pitch_rad: float = 0.5 * DEG
+    init_sigma_velocity_m_s: float = 0.01
+    init_sigma_position_m: float = 0.005
+    init_sigma_accel_bias_m_s2: float = 0.01
+    init_sigma_gyro_bias_rad_s: float = 0.05 * DEG
+    yaw_hypotheses: int = 12
+    # RTS stochastic model
+    sigma_distance_m: float = 0.003
+    sigma_angle_rad: float = 0.3 * MGON
+    sigma_atr_m: float = 0.0018
+    use_observation_sigmas: bool = True
+    # testing (F-eq 18-20)
+    alpha0: float = 0.002
+    beta: float = 0.2
+    testing_enabled: bool = True
+    model: str = "spherical"
+    # pipeline
+    reorder_buffer_s: float = 0.1
+    max_imu_gap_s: float = 0.05
+    static_window_s: float = 1.0
+    static_accel_tol_m_s2: float = 0.05
+    static_gyro_tol_rad_s: float = 0.5 * DEG
+    output_rate_hz: float = 50.0
+    coast_after_s: float = 0.5
+    yaw_ready_sd_rad: float = 1.0 * DEG
+    yaw_bank_ready_weight: float = 0.99
+    # gravity model and earth rotation (neglected by default as in the paper)
+    latitude_rad: float = 48.2 * DEG
+    height_m: float = 200.0
+    gravity_m_s2: float | None = None
+    earth_rotation: bool = False
+    alpha0_orientation_rad: float = 0.0
+    extra: dict[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        self.lever_arm_m = _vec(self.lever_arm_m, "lever_arm_m")
+        self.tip_vector_m = _vec(self.tip_vector_m, "tip_vector_m")
+        if self.model not in MODELS:
+            raise ValueError(f"model must be one of {MODELS}, got {self.model!r}")
+        for name in (
+            "accel_noise_m_s2_sqrt_hz",
+            "gyro_noise_rad_s_sqrt_hz",
+            "sigma_distance_m",
+            "sigma_angle_rad",
+            "reorder_buffer_s",
+            "max_imu_gap_s",
+            "static_window_s",
+        ):
+            value = getattr(self, name)
+            if not (isinstance(value, int | float) and math.isfinite(value) and value > 0.0):
+                raise ValueError(f"{name} must be a positive finite number, got {value!r}")
+        if not 0.0 < self.alpha0 < 0.5 or not 0.0 < self.beta < 1.0:
+            raise ValueError("alpha0 must be in (0, 0.5) and beta in (0, 1)")
+        if self.yaw_hypotheses < 1:
+            raise ValueError("yaw_hypotheses must be >= 1")
+
+    @property
+    def gravity(self) -> float:
+        """Gravity magnitude along l-frame z (m/s^2): override or the normal-gravity model."""
+        from rtsins_fusion.core.strapdown import normal_gravity
+
+        if self.gravity_m_s2 is not None:
+            return float(self.gravity_m_s2)
+        return normal_gravity(self.latitude_rad, self.height_m)
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> FusionConfig:
+        """Build from a mapping (YAML parameters); unknown keys raise a clear error."""
+        names = {f.name for f in dataclasses.fields(cls)}
+        unknown = sorted(set(d) - names)
+        if unknown:
+            raise ValueError(f"unknown fusion parameters: {unknown}")
+        return cls(**d)
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain mapping (lists for vectors) that :meth:`from_dict` reads back."""
+        out = dataclasses.asdict(self)
+        out["lever_arm_m"] = list(self.lever_arm_m)
+        out["tip_vector_m"] = list(self.tip_vector_m)
+        return out
+
+    @property
+    def lever_arm(self) -> np.ndarray:
+        """Lever arm IMU -> prism, body FRD (m)."""
+        return np.array(self.lever_arm_m)
+
+    @property
+    def tip_vector(self) -> np.ndarray:
+        """Tip vector IMU -> pole tip, body FRD (m)."""
+        return np.array(self.tip_vector_m)

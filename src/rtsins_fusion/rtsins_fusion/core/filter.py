@@ -1,0 +1,243 @@
+"""Closed-loop error-state EKF, 15 states, batched over runs (F-eq 3-7, A3).
+
+Error state ``dx = [phi, dv, dr, dba, dbg]`` (F-eq 4) with
+
+* ``phi``: attitude error in the l-frame, ``C_true = Exp(phi) C_est`` (3-angle error of a
+  rotation-matrix nominal attitude: no Euler singularity);
+* the others: truth minus estimate.
+
+With this convention the system matrix of F-eq 5-6 reads ``dphi' = -C dbg``,
+``dv' = -[C f]x phi - C dba``, ``dr' = dv`` (the paper's signs belong to the
+estimate-minus-truth bias convention). ``T = I + F tau`` (F-eq 7); ``Q`` is diagonal because
+``C C^T = I`` (white noise and random-walk PSDs of F-Table 1 times tau). After each update the
+error is fed back into the nominal state and reset to zero (closed loop); the Joseph form and
+an explicit symmetrisation keep ``P`` symmetric positive definite.
+
+Everything carries a leading run axis N: one filter is N = 1, a Monte Carlo or a bank of yaw
+hypotheses is N > 1, and both run the same arithmetic.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from rtsins_fusion.core.frames import exp_so3, skew
+from rtsins_fusion.core.strapdown import mechanize
+
+N_STATES = 15
+ATT, VEL, POS, BA, BG = slice(0, 3), slice(3, 6), slice(6, 9), slice(9, 12), slice(12, 15)
+
+
+@dataclass(frozen=True)
+class ImuNoise:
+    """Continuous-time PSDs of the IMU model (F-Table 1), as square roots."""
+
+    accel_m_s2_sqrt_hz: float
+    gyro_rad_s_sqrt_hz: float
+    accel_bias_m_s2_sqrt_s: float
+    gyro_bias_rad_s_sqrt_s: float
+
+    def q_diag(self) -> np.ndarray:
+        """Diagonal of ``Q / tau`` in error-state order (the PSDs)."""
+        return np.concatenate(
+            [
+                np.full(3, self.gyro_rad_s_sqrt_hz**2),
+                np.full(3, self.accel_m_s2_sqrt_hz**2),
+                np.zeros(3),
+                np.full(3, self.accel_bias_m_s2_sqrt_s**2),
+                np.full(3, self.gyro_bias_rad_s_sqrt_s**2),
+            ]
+        )
+
+
+class FilterInputError(ValueError):
+    """An input the filter refuses (non-finite values, bad interval): the state is unchanged."""
+
+
+class BatchEKF:
+    """N error-state EKFs advancing in lock step (one epoch clock ``t_s`` for all).
+
+    Parameters
+    ----------
+    C, v, r, ba, bg
+        Nominal state, shapes (N, 3, 3) and (N, 3).
+    P
+        Error-state covariance (N, 15, 15).
+    t_s
+        Time of the state.
+    noise
+        IMU stochastic model.
+    g_l
+        Gravity vector in the l-frame (3,).
+    omega_ie_l
+        Earth rate in the l-frame, or None to neglect it (paper default).
+    """
+
+    def __init__(
+        self,
+        C: np.ndarray,
+        v: np.ndarray,
+        r: np.ndarray,
+        ba: np.ndarray,
+        bg: np.ndarray,
+        P: np.ndarray,
+        t_s: float,
+        noise: ImuNoise,
+        g_l: np.ndarray,
+        omega_ie_l: np.ndarray | None = None,
+    ) -> None:
+        self.C = np.array(C, dtype=float).reshape(-1, 3, 3)
+        n = self.C.shape[0]
+        self.v = np.array(v, dtype=float).reshape(n, 3)
+        self.r = np.array(r, dtype=float).reshape(n, 3)
+        self.ba = np.array(ba, dtype=float).reshape(n, 3)
+        self.bg = np.array(bg, dtype=float).reshape(n, 3)
+        self.P = np.array(P, dtype=float).reshape(n, N_STATES, N_STATES)
+        self.t_s = float(t_s)
+        self.noise = noise
+        self.g_l = np.asarray(g_l, dtype=float)
+        self.omega_ie_l = None if omega_ie_l is None else np.asarray(omega_ie_l, dtype=float)
+        self._q_diag = noise.q_diag()
+        self._diag = np.arange(N_STATES)
+        # bias-corrected rate of the last prediction (GNSS velocity model, F-eq 11)
+        self.omega_b = np.zeros((n, 3))
+
+    @property
+    def n(self) -> int:
+        """Number of filters in the batch."""
+        return self.C.shape[0]
+
+    def select(self, index: np.ndarray | list[int] | int) -> BatchEKF:
+        """A new batch holding copies of the chosen members."""
+        idx = np.atleast_1d(np.asarray(index))
+        out = BatchEKF(
+            self.C[idx], self.v[idx], self.r[idx], self.ba[idx], self.bg[idx], self.P[idx],
+            self.t_s, self.noise, self.g_l, self.omega_ie_l,
+        )
+        out.omega_b = self.omega_b[idx].copy()
+        return out
+
+    # ------------------------------------------------------------------ prediction
+    def _apply_t(self, M: np.ndarray, C: np.ndarray, f_skew: np.ndarray, dt: float) -> np.ndarray:
+        """``T @ M`` for ``T = I + F dt`` (F-eq 5-7) using the block sparsity of F."""
+        out = M.copy()
+        out[:, ATT] -= dt * (C @ M[:, BG])
+        out[:, VEL] -= dt * (f_skew @ M[:, ATT] + C @ M[:, BA])
+        out[:, POS] += dt * M[:, VEL]
+        if self.omega_ie_l is not None:
+            w = skew(self.omega_ie_l)
+            out[:, ATT] -= dt * (w @ M[:, ATT])
+            out[:, VEL] -= 2.0 * dt * (w @ M[:, VEL])
+        return out
+
+    def predict(self, gyro_rad_s: np.ndarray, accel_m_s2: np.ndarray, dt_s: float) -> None:
+        """Propagate state and covariance over ``dt_s`` with one IMU sample (F-eq 2, 7, A3).
+
+        Parameters
+        ----------
+        gyro_rad_s, accel_m_s2
+            Raw IMU sample (body FRD), (3,) or (N, 3): the mean over the interval.
+        dt_s
+            Prediction interval (> 0), cut to a measurement's stamp where needed.
+
+        Raises
+        ------
+        FilterInputError
+            Non-finite sample or interval not positive and finite; the state is unchanged.
+        """
+        if not (math.isfinite(dt_s) and dt_s > 0.0):
+            raise FilterInputError(f"prediction interval must be positive and finite: {dt_s!r}")
+        gyro = np.broadcast_to(np.asarray(gyro_rad_s, dtype=float), (self.n, 3))
+        accel = np.broadcast_to(np.asarray(accel_m_s2, dtype=float), (self.n, 3))
+        if not (np.all(np.isfinite(gyro)) and np.all(np.isfinite(accel))):
+            raise FilterInputError("IMU sample is not finite")
+        omega = gyro - self.bg
+        f_b = accel - self.ba
+        C0 = self.C
+        self.C, self.v, self.r, f_l = mechanize(
+            C0, self.v, self.r, omega, f_b, dt_s, self.g_l, self.omega_ie_l
+        )
+        self.omega_b = omega
+        f_skew = skew(f_l)
+        TP = self._apply_t(self.P, C0, f_skew, dt_s)
+        P = self._apply_t(TP.transpose(0, 2, 1), C0, f_skew, dt_s)
+        P = 0.5 * (P + P.transpose(0, 2, 1))
+        P[:, self._diag, self._diag] += self._q_diag * dt_s
+        self.P = P
+        self.t_s += dt_s
+
+    # ------------------------------------------------------------------ update
+    def innovation_covariance(
+        self, H: np.ndarray, R: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """``P H^T`` and ``D = R + H P H^T`` (F-eq A3) for H (N, m, 15), R (N, m, m)."""
+        PHt = self.P @ H.transpose(0, 2, 1)
+        D = H @ PHt + R
+        return PHt, 0.5 * (D + D.transpose(0, 2, 1))
+
+    def correct(
+        self,
+        d: np.ndarray,
+        H: np.ndarray,
+        R: np.ndarray,
+        PHt: np.ndarray | None = None,
+        D: np.ndarray | None = None,
+    ) -> np.ndarray:
+        """Measurement update, feedback and reset (F-eq A3, closed loop).
+
+        Parameters
+        ----------
+        d
+            Innovations ``z - h(x_est)`` (N, m).
+        H, R
+            Observation matrix (N, m, 15) and measurement VCM (N, m, m).
+        PHt, D
+            Optional precomputed products from :meth:`innovation_covariance`.
+
+        Returns
+        -------
+        dx
+            The estimated error state that was fed back (N, 15).
+        """
+        if not (np.all(np.isfinite(d)) and np.all(np.isfinite(H)) and np.all(np.isfinite(R))):
+            raise FilterInputError("measurement update with non-finite values")
+        if PHt is None or D is None:
+            PHt, D = self.innovation_covariance(H, R)
+        K = np.linalg.solve(D, PHt.transpose(0, 2, 1)).transpose(0, 2, 1)
+        dx = np.einsum("nij,nj->ni", K, d)
+        IKH = np.broadcast_to(np.eye(N_STATES), (*K.shape[:1], N_STATES, N_STATES)) - K @ H
+        P = IKH @ self.P @ IKH.transpose(0, 2, 1) + K @ R @ K.transpose(0, 2, 1)
+        self.P = 0.5 * (P + P.transpose(0, 2, 1))
+        self.inject(dx)
+        return dx
+
+    def inject(self, dx: np.ndarray) -> None:
+        """Feed an error-state estimate back into the nominal state (closed loop, reset)."""
+        self.C = exp_so3(dx[:, ATT]) @ self.C
+        self.v = self.v + dx[:, VEL]
+        self.r = self.r + dx[:, POS]
+        self.ba = self.ba + dx[:, BA]
+        self.bg = self.bg + dx[:, BG]
+
+
+def initial_covariance(
+    sigma_att_rad: np.ndarray,
+    sigma_vel_m_s: float,
+    sigma_pos_m: float,
+    sigma_ba_m_s2: float,
+    sigma_bg_rad_s: float,
+) -> np.ndarray:
+    """Diagonal initial error covariance (15, 15); ``sigma_att_rad`` is per l-axis (3,)."""
+    sig = np.concatenate(
+        [
+            np.asarray(sigma_att_rad, dtype=float).reshape(3),
+            np.full(3, sigma_vel_m_s),
+            np.full(3, sigma_pos_m),
+            np.full(3, sigma_ba_m_s2),
+            np.full(3, sigma_bg_rad_s),
+        ]
+    )
+    return np.diag(sig**2)

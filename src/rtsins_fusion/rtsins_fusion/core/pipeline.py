@@ -1,0 +1,348 @@
+"""FusionPipeline: reorder buffer, alignment and the filter behind one small API.
+
+What the fusion node drives (interfaces.md): ``add_imu``, ``add_rts``, ``flush``, each
+returning the outputs that became due. Inputs are released in stamp order once they are
+older than the newest stamp by ``reorder_buffer_s``. An RTS observation is held until the
+IMU sample that covers its stamp is released, so the prediction interval is cut exactly at
+the measurement's stamp with that sample (F-eq 7). Bad inputs are counted by reason in
+``rejected`` and dropped; they never reach the state.
+"""
+
+from __future__ import annotations
+
+import heapq
+import math
+from collections import Counter
+from itertools import count
+
+import numpy as np
+
+from rtsins_fusion.core import observations as obs
+from rtsins_fusion.core.alignment import StaticDetector, bank_state, log_likelihood, yaw_bank
+from rtsins_fusion.core.config import FusionConfig
+from rtsins_fusion.core.filter import BatchEKF, FilterInputError
+from rtsins_fusion.core.frames import matrix_to_quaternion
+from rtsins_fusion.core.testing import bias_test, levels_for, tested_update
+from rtsins_fusion.core.tip import tilt_angle, tip_point
+from rtsins_fusion.core.types import FusionOutput, ImuSample, RtsObservation, UpdateReport
+
+_NAN3 = np.full(3, math.nan)
+
+
+def rts_measurement(
+    ob: RtsObservation, config: FusionConfig
+) -> tuple[np.ndarray, np.ndarray]:
+    """Observed ``[R, zeta, D]`` and their sigmas (config defaults where not given)."""
+    p = np.array([ob.hz_rad, ob.zenith_rad, ob.slope_distance_m if ob.distance_valid else 1.0])
+    sig = obs.rts_sigmas(p, config.sigma_distance_m, config.sigma_angle_rad, config.sigma_atr_m)
+    if config.use_observation_sigmas:
+        given = np.array([ob.sigma_hz_rad, ob.sigma_zenith_rad, ob.sigma_distance_m])
+        ok = np.isfinite(given) & (given > 0.0)
+        sig = np.where(ok, given, sig)
+    return p, sig
+
+
+def rts_update(
+    ekf: BatchEKF, p_obs: np.ndarray, sigma: np.ndarray, distance_valid: bool,
+    config: FusionConfig, testing: bool,
+) -> tuple[object, np.ndarray, np.ndarray, tuple[str, ...], dict[str, np.ndarray]]:
+    """One RTS epoch on every member of ``ekf`` with the configured model and tests.
+
+    Returns the batched :class:`~rtsins_fusion.core.testing.EpochResult`, the innovations,
+    their covariance, the observation names and the extra cartesian tests (B12-B14).
+    """
+    n = ekf.n
+    p = np.broadcast_to(p_obs, (n, 3)).copy()
+    extra: dict[str, np.ndarray] = {}
+    if config.model == "spherical":
+        d, H, _ = obs.spherical_model(ekf.C, ekf.r, config.lever_arm, p)
+        rows = [0, 1, 2] if distance_valid else [0, 1]
+        d, H = d[:, rows], H[:, rows]
+        R = np.broadcast_to(np.diag(sigma[rows] ** 2), (n, len(rows), len(rows)))
+        names = tuple(obs.SPHERICAL_NAMES[i] for i in rows)
+    else:
+        r_obs, R = obs.cartesian_observation(p, np.broadcast_to(sigma, (n, 3)))
+        d, H = obs.cartesian_model(ekf.C, ekf.r, config.lever_arm, r_obs)
+        names = obs.CARTESIAN_NAMES
+    res = tested_update(ekf, d, H, R, config.alpha0, config.beta, testing)
+    if config.model == "cartesian":
+        hz, zen = p_obs[0], p_obs[1]
+        E_xy = np.array([[1.0, 0.0], [0.0, 1.0], [0.0, 0.0]])  # F-eq B13
+        E_d = np.array([[math.sin(zen) * math.cos(hz)], [math.sin(zen) * math.sin(hz)],
+                        [-math.cos(zen)]])  # F-eq B14: the unit line of sight
+        extra["group_xy"] = bias_test(res.d, res.D_inv, E_xy)
+        extra["distance_bias"] = bias_test(res.d, res.D_inv, E_d)
+    return res, d, R, names, extra
+
+
+class FusionPipeline:
+    """Reorder buffer, alignment (leveling, yaw bank) and filter for live or replayed data.
+
+    Parameters
+    ----------
+    config
+        Fusion parameters.
+
+    Attributes
+    ----------
+    rejected
+        Counter of dropped inputs and removed observations by reason.
+    phase
+        "waiting", "leveling", "aligning", "tracking" or "coasting".
+    """
+
+    def __init__(self, config: FusionConfig | None = None) -> None:
+        self.config = config or FusionConfig()
+        c = self.config
+        self.rejected: Counter[str] = Counter()
+        self.accepted: Counter[str] = Counter()
+        self._heap: list[tuple[float, int, int, object]] = []
+        self._seq = count()
+        self._newest_s = -math.inf
+        self._released_s = -math.inf
+        self._last_imu_t: float | None = None
+        self._pending_rts: list[RtsObservation] = []
+        self._static = StaticDetector(c.static_window_s, c.static_accel_tol_m_s2,
+                                      c.static_gyro_tol_rad_s)
+        self._leveled: tuple[float, float, np.ndarray] | None = None
+        self._ekf: BatchEKF | None = None
+        self._bank_logw: np.ndarray | None = None
+        self._last_update_s = -math.inf
+        self._last_output_s = -math.inf
+        self.alignment_time_s: float | None = None
+        self.phase = "waiting"
+
+    # ------------------------------------------------------------------ public API
+    def add_imu(self, sample: ImuSample) -> list[FusionOutput]:
+        """Queue an IMU sample; returns the outputs that became due."""
+        g = np.asarray(sample.gyro_rad_s, dtype=float)
+        a = np.asarray(sample.accel_m_s2, dtype=float)
+        if (g.shape != (3,) or a.shape != (3,) or not math.isfinite(sample.t_s)
+                or not np.all(np.isfinite(g)) or not np.all(np.isfinite(a))):
+            self.rejected["imu_nonfinite"] += 1
+            return []
+        return self._push(float(sample.t_s), 0, ImuSample(float(sample.t_s), g, a), "imu")
+
+    def add_rts(self, ob: RtsObservation) -> list[FusionOutput]:
+        """Queue an RTS observation; returns the outputs that became due."""
+        vals = [ob.t_s, ob.hz_rad, ob.zenith_rad]
+        if not all(math.isfinite(float(x)) for x in vals):
+            self.rejected["rts_nonfinite"] += 1
+            return []
+        if not 0.0 < ob.zenith_rad < math.pi:
+            self.rejected["rts_bad_geometry"] += 1
+            return []
+        if ob.distance_valid and not (math.isfinite(ob.slope_distance_m)
+                                      and ob.slope_distance_m > 0.0):
+            self.rejected["rts_nonfinite"] += 1
+            return []
+        return self._push(float(ob.t_s), 1, ob, "rts")
+
+    def flush(self) -> list[FusionOutput]:
+        """Release everything buffered (end of data)."""
+        out: list[FusionOutput] = []
+        while self._heap:
+            out += self._release(heapq.heappop(self._heap))
+        return out
+
+    @property
+    def filter(self) -> BatchEKF | None:
+        """The running filter (a bank of N during alignment, N = 1 when tracking)."""
+        return self._ekf
+
+    # ------------------------------------------------------------------ buffer
+    def _push(self, t_s: float, kind: int, item: object, name: str) -> list[FusionOutput]:
+        if t_s < self._released_s:
+            # older than what was already processed: beyond the allowed lag
+            self.rejected[f"{name}_stale"] += 1
+            return []
+        heapq.heappush(self._heap, (t_s, kind, next(self._seq), item))
+        self._newest_s = max(self._newest_s, t_s)
+        out: list[FusionOutput] = []
+        horizon = self._newest_s - self.config.reorder_buffer_s
+        while self._heap and self._heap[0][0] <= horizon:
+            out += self._release(heapq.heappop(self._heap))
+        return out
+
+    def _release(self, entry: tuple[float, int, int, object]) -> list[FusionOutput]:
+        t_s, kind, _, item = entry
+        self._released_s = max(self._released_s, t_s)
+        if kind == 1:
+            self._pending_rts.append(item)  # waits for the IMU sample that covers it
+            return []
+        return self._process_imu(item)
+
+    # ------------------------------------------------------------------ processing
+    def _process_imu(self, s: ImuSample) -> list[FusionOutput]:
+        out: list[FusionOutput] = []
+        last = self._last_imu_t
+        if last is not None and s.t_s <= last:
+            self.rejected["imu_nonpositive_interval"] += 1
+            return out
+        self._last_imu_t = s.t_s
+        self._static.add(s.t_s, s.gyro_rad_s, s.accel_m_s2)
+        if last is not None and s.t_s - last > self.config.max_imu_gap_s:
+            self.rejected["imu_gap"] += 1
+            if self._ekf is not None:
+                # the inertial solution cannot bridge the gap: start the alignment again
+                self._restart()
+        if self._ekf is None:
+            self._level_step()
+            # RTS before the first IMU sample of the filter can only start the bank
+            for ob in self._take_pending(s.t_s):
+                self._start_bank(ob)
+            out += self._maybe_output(s.t_s)
+            return out
+        for ob in self._take_pending(s.t_s):
+            if ob.t_s < self._ekf.t_s:
+                self.rejected["rts_stale"] += 1
+                continue
+            if ob.t_s > self._ekf.t_s:
+                self._predict(s, ob.t_s - self._ekf.t_s)
+            report = self._update(ob)
+            if report is not None:
+                out.append(self._output(ob.t_s, report))
+        if s.t_s > self._ekf.t_s:
+            self._predict(s, s.t_s - self._ekf.t_s)
+        out += self._maybe_output(s.t_s)
+        return out
+
+    def _take_pending(self, t_s: float) -> list[RtsObservation]:
+        due = sorted((o for o in self._pending_rts if o.t_s <= t_s), key=lambda o: o.t_s)
+        self._pending_rts = [o for o in self._pending_rts if o.t_s > t_s]
+        return due
+
+    def _predict(self, s: ImuSample, dt_s: float) -> None:
+        try:
+            self._ekf.predict(s.gyro_rad_s, s.accel_m_s2, dt_s)
+        except FilterInputError:
+            self.rejected["imu_filter_refused"] += 1
+
+    def _restart(self) -> None:
+        self._ekf = None
+        self._bank_logw = None
+        self._leveled = None
+        self.phase = "waiting"
+
+    def _level_step(self) -> None:
+        if self._static.static():
+            if self._static.full():
+                self._leveled = self._static.leveling()
+                self.phase = "leveling"
+            elif self._leveled is None:
+                self.phase = "leveling"
+        elif self._leveled is None:
+            self.phase = "waiting"
+
+    def _start_bank(self, ob: RtsObservation) -> None:
+        if self._leveled is None:
+            self.rejected["rts_before_alignment"] += 1
+            return
+        if not ob.distance_valid:
+            self.rejected["rts_no_distance_for_alignment"] += 1
+            return
+        roll, pitch, bg = self._leveled
+        prism = obs.xi_inv(np.array([ob.hz_rad, ob.zenith_rad, ob.slope_distance_m]))
+        self._ekf = yaw_bank(roll, pitch, bg, prism, ob.t_s, self.config)
+        self._bank_logw = np.zeros(self._ekf.n)
+        self._last_update_s = ob.t_s
+        self.phase = "aligning" if self._ekf.n > 1 else "tracking"
+        self.accepted["rts"] += 1
+
+    def _update(self, ob: RtsObservation) -> UpdateReport | None:
+        c = self.config
+        if c.model == "cartesian" and not ob.distance_valid:
+            self.rejected["rts_no_distance_cartesian"] += 1
+            return None
+        p, sig = rts_measurement(ob, c)
+        aligning = self.phase == "aligning"
+        try:
+            res, _d, _R, names, extra = rts_update(
+                self._ekf, p, sig, ob.distance_valid, c, c.testing_enabled and not aligning
+            )
+        except (FilterInputError, np.linalg.LinAlgError):
+            self.rejected["rts_filter_refused"] += 1
+            return None
+        self.accepted["rts"] += 1
+        self._last_update_s = ob.t_s
+        if aligning:
+            D = np.linalg.inv(res.D_inv)
+            self._bank_logw = self._bank_logw + log_likelihood(res.d, D, res.D_inv)
+            best, _, ready = bank_state(self._ekf, self._bank_logw, c)
+            if ready:
+                self._ekf = self._ekf.select(best)
+                self._bank_logw = None
+                self.phase = "tracking"
+                self.alignment_time_s = ob.t_s
+            i = best
+        else:
+            i = 0
+            if self.phase == "coasting":
+                self.phase = "tracking"
+        n_removed = int(res.removed[i].sum())
+        if n_removed:
+            self.rejected["rts_observation_removed"] += n_removed
+        if res.epoch_rejected[i]:
+            self.rejected["rts_epoch_rejected"] += 1
+        return UpdateReport(
+            t_s=ob.t_s,
+            model=c.model,
+            names=names,
+            innovation=res.d[i].copy(),
+            innovation_sigma=res.sigma_d[i].copy(),
+            w_test=res.w[i].copy(),
+            w_threshold=res.levels.w_threshold,
+            lom_statistic=float(res.lom[i]),
+            lom_threshold=res.levels.lom_threshold,
+            lom_rejected=bool(res.lom_rejected[i]),
+            rejected=res.removed[i].copy(),
+            epoch_rejected=bool(res.epoch_rejected[i]),
+            mdb=res.mdb[i].copy(),
+            extra_tests={k: float(v[i]) for k, v in extra.items()},
+        )
+
+    # ------------------------------------------------------------------ outputs
+    def _maybe_output(self, t_s: float) -> list[FusionOutput]:
+        if self._ekf is not None and self.phase == "tracking" and (
+            t_s - self._last_update_s > self.config.coast_after_s
+        ):
+            self.phase = "coasting"
+        rate = self.config.output_rate_hz
+        if rate > 0.0 and t_s - self._last_output_s < 1.0 / rate - 1e-9:
+            return []
+        return [self._output(t_s, None)]
+
+    def _output(self, t_s: float, report: UpdateReport | None) -> FusionOutput:
+        self._last_output_s = t_s
+        ekf = self._ekf
+        if ekf is None:
+            nan15 = np.full((15, 15), math.nan)
+            return FusionOutput(
+                t_s, self.phase, False, _NAN3.copy(), _NAN3.copy(), np.full(4, math.nan),
+                nan15, _NAN3.copy(), np.full((3, 3), math.nan), math.nan, report,
+            )
+        i = 0
+        if self._bank_logw is not None:
+            i = int(np.argmax(self._bank_logw))
+        c = self.config
+        C = ekf.C[i : i + 1]
+        tip, tip_cov = tip_point(C, ekf.r[i : i + 1], ekf.P[i : i + 1], c.tip_vector)
+        ready = self.phase in ("tracking", "coasting")
+        return FusionOutput(
+            t_s=t_s,
+            phase=self.phase,
+            ready=ready,
+            position_m=ekf.r[i].copy(),
+            velocity_m_s=ekf.v[i].copy(),
+            quaternion_wxyz=matrix_to_quaternion(C[0]),
+            covariance=ekf.P[i].copy(),
+            tip_m=tip[0],
+            tip_covariance_m2=tip_cov[0],
+            tilt_rad=float(tilt_angle(C, c.lever_arm, c.tip_vector)[0]),
+            update=report,
+            yaw_sd_rad=math.sqrt(ekf.P[i, 2, 2]),
+        )
+
+    def levels(self, n_obs: int = 3):
+        """The harmonised test levels in use (F-eq 20)."""
+        return levels_for(self.config.alpha0, self.config.beta, n_obs)

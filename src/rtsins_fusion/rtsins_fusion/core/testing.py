@@ -1,0 +1,180 @@
+"""Statistical testing of the filter innovations (F-eq 18-20, B5-B14).
+
+LOM test (F-eq 18), w-test per observation (F-eq 19), general q-dimensional bias test
+(B9/B12) for the xy group (B13) and the cartesian distance bias (B14), Baarda's
+harmonisation of the error probabilities (F-eq 20) and the minimal detectable bias. The
+decision rule: if the LOM rejects, the observation with the largest |w| beyond its threshold
+is removed and the epoch is updated with the rest; if none can be identified the whole epoch
+is rejected. All functions are batched over a leading axis N.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from functools import lru_cache
+
+import numpy as np
+from scipy import optimize, stats
+
+from rtsins_fusion.core.filter import BatchEKF
+
+
+@lru_cache(maxsize=64)
+def noncentrality(alpha: float, beta: float, q: int = 1) -> float:
+    """Baarda's lambda0: non-centrality with power 1 - beta at level alpha, q dof (F-eq 20)."""
+    crit = stats.chi2.ppf(1.0 - alpha, q)
+    return float(optimize.brentq(lambda lam: stats.ncx2.cdf(crit, q, lam) - beta, 1e-6, 500.0))
+
+
+@lru_cache(maxsize=64)
+def harmonised_alpha(lambda0: float, beta: float, q: int) -> float:
+    """Level of a q-dof test with the same lambda0 and beta (F-eq 20, B-method of Baarda)."""
+
+    def power_gap(log_alpha: float) -> float:
+        crit = stats.chi2.ppf(1.0 - math.exp(log_alpha), q)
+        return stats.ncx2.cdf(crit, q, lambda0) - beta
+
+    return float(math.exp(optimize.brentq(power_gap, math.log(1e-12), math.log(0.999))))
+
+
+@dataclass(frozen=True)
+class TestLevels:
+    """Harmonised levels and thresholds for epochs of ``n_obs`` observations (F-eq 20)."""
+
+    alpha_w: float
+    beta: float
+    n_obs: int
+    lambda0: float
+    alpha_lom: float
+    alpha_group2: float
+    w_threshold: float
+    lom_threshold: float
+    group2_threshold: float
+
+    @classmethod
+    def from_alpha0(cls, alpha0: float, beta: float, n_obs: int) -> TestLevels:
+        """Harmonise from the w-test level ``alpha0`` and the type-2 error ``beta``."""
+        lam = noncentrality(alpha0, beta, 1)
+        a_lom = harmonised_alpha(lam, beta, n_obs)
+        a_g2 = harmonised_alpha(lam, beta, 2)
+        return cls(
+            alpha_w=alpha0,
+            beta=beta,
+            n_obs=n_obs,
+            lambda0=lam,
+            alpha_lom=a_lom,
+            alpha_group2=a_g2,
+            w_threshold=float(stats.norm.ppf(1.0 - alpha0 / 2.0)),
+            lom_threshold=float(stats.chi2.ppf(1.0 - a_lom, n_obs)),
+            group2_threshold=float(stats.chi2.ppf(1.0 - a_g2, 2)),
+        )
+
+
+@lru_cache(maxsize=16)
+def levels_for(alpha0: float, beta: float, n_obs: int) -> TestLevels:
+    """Cached :meth:`TestLevels.from_alpha0`."""
+    return TestLevels.from_alpha0(alpha0, beta, n_obs)
+
+
+def lom_statistic(d: np.ndarray, D_inv: np.ndarray) -> np.ndarray:
+    """``T_LOM = d^T D^-1 d`` (F-eq 18), (N,)."""
+    return np.einsum("ni,nij,nj->n", d, D_inv, d)
+
+
+def w_statistics(d: np.ndarray, D_inv: np.ndarray) -> np.ndarray:
+    """``t_i = (D^-1 d)_i / sqrt((D^-1)_ii)`` per observation (F-eq 19, B11), (N, m)."""
+    return np.einsum("nij,nj->ni", D_inv, d) / np.sqrt(np.einsum("nii->ni", D_inv))
+
+
+def bias_test(d: np.ndarray, D_inv: np.ndarray, E: np.ndarray) -> np.ndarray:
+    """q-dimensional bias test ``d^T D^-1 E (E^T D^-1 E)^-1 E^T D^-1 d`` (F-eq B9, B12).
+
+    ``E`` is (N, m, q) or (m, q): B13 for the xy group, B14 for a cartesian distance bias.
+    """
+    E = np.broadcast_to(E, (d.shape[0], *np.shape(E)[-2:]))
+    g = np.einsum("nji,njk,nk->ni", E, D_inv, d)
+    S = np.einsum("nji,njk,nkl->nil", E, D_inv, E)
+    return np.einsum("ni,ni->n", g, np.linalg.solve(S, g[..., None])[..., 0])
+
+
+def mdb(D_inv: np.ndarray, lambda0: float) -> np.ndarray:
+    """Minimal detectable bias per observation, ``sqrt(lambda0 / (D^-1)_ii)``, (N, m)."""
+    return np.sqrt(lambda0 / np.einsum("nii->ni", D_inv))
+
+
+def decide(
+    lom: np.ndarray, w: np.ndarray, levels: TestLevels
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Detection (LOM) then identification (largest |w| beyond threshold).
+
+    Returns
+    -------
+    lom_rejected (N,), remove (N, m) observations to remove, epoch_rejected (N,)
+    """
+    lom_rej = lom > levels.lom_threshold
+    absw = np.abs(w)
+    worst = np.argmax(absw, axis=1)
+    identified = lom_rej & (absw[np.arange(w.shape[0]), worst] > levels.w_threshold)
+    remove = np.zeros(w.shape, dtype=bool)
+    remove[np.nonzero(identified)[0], worst[identified]] = True
+    return lom_rej, remove, lom_rej & ~identified
+
+
+@dataclass
+class EpochResult:
+    """Batched outcome of :func:`tested_update`; arrays have the run axis first."""
+
+    d: np.ndarray
+    sigma_d: np.ndarray
+    w: np.ndarray
+    lom: np.ndarray
+    lom_rejected: np.ndarray
+    removed: np.ndarray
+    epoch_rejected: np.ndarray
+    mdb: np.ndarray
+    levels: TestLevels
+    D_inv: np.ndarray
+
+
+def tested_update(
+    ekf: BatchEKF,
+    d: np.ndarray,
+    H: np.ndarray,
+    R: np.ndarray,
+    alpha0: float,
+    beta: float,
+    enabled: bool = True,
+) -> EpochResult:
+    """Test an epoch, remove what the tests identify and update with the rest.
+
+    Removing observation i is done by zeroing its row of H and d and its row and column of
+    R (unit variance on the diagonal): the update is then exactly the one without it, and
+    runs of a batch keep a common shape.
+    """
+    n_obs = d.shape[1]
+    levels = levels_for(alpha0, beta, n_obs)
+    PHt, D = ekf.innovation_covariance(H, R)
+    D_inv = np.linalg.inv(D)
+    lom = lom_statistic(d, D_inv)
+    w = w_statistics(d, D_inv)
+    d_in, sigma_d = d, np.sqrt(np.einsum("nii->ni", D))
+    if enabled:
+        lom_rej, remove, epoch_rej = decide(lom, w, levels)
+    else:
+        lom_rej = lom > levels.lom_threshold
+        remove = np.zeros(w.shape, dtype=bool)
+        epoch_rej = np.zeros(lom.shape, dtype=bool)
+    drop = remove | epoch_rej[:, None]
+    if np.any(drop):
+        keep = (~drop).astype(float)
+        d = d * keep
+        H = H * keep[:, :, None]
+        R = R * keep[:, :, None] * keep[:, None, :] + np.einsum("ni,ij->nij", 1.0 - keep,
+                                                                 np.eye(n_obs))
+        PHt, D = ekf.innovation_covariance(H, R)
+    ekf.correct(d, H, R, PHt, D)
+    return EpochResult(
+        d=d_in, sigma_d=sigma_d, w=w, lom=lom, lom_rejected=lom_rej, removed=remove,
+        epoch_rejected=epoch_rej, mdb=mdb(D_inv, levels.lambda0), levels=levels, D_inv=D_inv,
+    )

@@ -1,0 +1,1 @@
+"""Offline studies run by ``make reproduce``."""
