@@ -139,12 +139,14 @@ class MtiDevice:
         An open port (pyserial ``Serial`` with a short read timeout).
     on_frame
         Receives frames that are not the awaited answer (MTData2 while entering Config).
+    parser
+        The frame parser to use (the driver shares its own, so the counters add up).
     """
 
-    def __init__(self, port: SerialLike,
-                 on_frame: Callable[[Frame], None] | None = None) -> None:
+    def __init__(self, port: SerialLike, on_frame: Callable[[Frame], None] | None = None,
+                 parser: FrameParser | None = None) -> None:
         self.port = port
-        self.parser = FrameParser()
+        self.parser = FrameParser() if parser is None else parser
         self.on_frame = on_frame
         self._pending: list[Frame] = []
         self.wakeups_acked = 0
@@ -161,6 +163,11 @@ class MtiDevice:
             if chunk:
                 self._pending.extend(self.parser.feed(chunk))
         return self._pending.pop(0)
+
+    def take_pending(self) -> list[Frame]:
+        """Frames read after the last answer (the first MTData2 after GoToMeasurement)."""
+        frames, self._pending = self._pending, []
+        return frames
 
     def wait_for(self, mids: set[int], timeout_s: float) -> Frame | None:
         """Read until a frame with one of ``mids`` or an Error arrives, or the time is up.

@@ -1,0 +1,161 @@
+"""``imu_driver_node``: the ROS 2 adapter of `imu_driver.driver.MtiDriver`.
+
+Publishes ``sensor_msgs/Imu`` on ``/imu/data`` (REP-145: specific force, so a level IMU at rest
+reads about +9.81 m/s^2 on z; angular rate in rad/s) in ``frame_id`` (default ``imu_link``).
+The MTi's sensor frame is x forward, y left, z up, which is the REP-103 body frame (FLU), so the
+vectors are published as the device reports them (after the accelerometer calibration, if one
+is given). header.stamp is the sample's time on the host clock from the clock model. The
+orientation is not estimated by this driver: orientation_covariance[0] = -1.
+
+``/diagnostics`` (1 Hz) carries the framing and sample counters, the status word (clipping),
+dropped samples, reconnects and the clock model's state.
+"""
+
+from __future__ import annotations
+
+import sys
+
+import rclpy
+import rclpy.executors
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rclpy.node import Node
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import Imu
+
+from imu_driver.accel_calibration import AccelCalibration
+from imu_driver.driver import NUMBER_FORMATS, DriverConfig, ImuMeasurement, MtiDriver
+
+# MTi-600 datasheet noise densities (docs/protocols/xsens-mt.md section 7)
+GYRO_NOISE_DENSITY_RAD_S_SQRT_HZ = 1.22e-4
+ACCEL_NOISE_DENSITY_M_S2_SQRT_HZ = 5.9e-4
+
+
+def stamp_msg(stamp_s: float) -> tuple[int, int]:
+    """Seconds and nanoseconds of a float time, rounded to the nanosecond."""
+    ns = round(stamp_s * 1e9)
+    return ns // 1_000_000_000, ns % 1_000_000_000
+
+
+class ImuDriverNode(Node):
+    """Parameters, publishers and the diagnostics timer around one `MtiDriver`."""
+
+    def __init__(self) -> None:
+        super().__init__("imu_driver")
+        p = self.declare_parameter
+        port = p("port", "/dev/ttyUSB0").value
+        baudrate = p("baudrate", 921_600).value
+        rate_hz = p("rate_hz", 400).value
+        calibration_file = p("calibration_file", "").value
+        self.frame_id = p("frame_id", "imu_link").value
+        source = p("source", "delta").value
+        number_format = p("number_format", "float32").value
+        gyro_nd = p("gyro_noise_density_rad_s_sqrt_hz", GYRO_NOISE_DENSITY_RAD_S_SQRT_HZ).value
+        accel_nd = p("accel_noise_density_m_s2_sqrt_hz", ACCEL_NOISE_DENSITY_M_S2_SQRT_HZ).value
+        orientation_var = p("orientation_variance_rad2", -1.0).value
+        latency_s = p("latency_s", 0.0).value
+        if source not in ("delta", "rate"):
+            raise ValueError("parameter source must be 'delta' or 'rate'")
+        if number_format not in NUMBER_FORMATS:
+            raise ValueError(f"parameter number_format must be one of {sorted(NUMBER_FORMATS)}")
+        calibration = AccelCalibration.from_yaml(calibration_file) if calibration_file else None
+        # white noise per sample: sigma^2 = density^2 * sample rate
+        gyro_var = gyro_nd**2 * rate_hz
+        accel_var = accel_nd**2 * rate_hz
+        self._gyro_cov = [gyro_var, 0.0, 0.0, 0.0, gyro_var, 0.0, 0.0, 0.0, gyro_var]
+        self._accel_cov = [accel_var, 0.0, 0.0, 0.0, accel_var, 0.0, 0.0, 0.0, accel_var]
+        # orientation is never filled in; -1 marks it unavailable (REP-145)
+        self._orientation_cov = [-1.0] + [0.0] * 8
+        if orientation_var > 0:
+            self._orientation_cov = [orientation_var, 0.0, 0.0, 0.0, orientation_var, 0.0,
+                                     0.0, 0.0, orientation_var]
+        qos = QoSProfile(depth=400, reliability=ReliabilityPolicy.RELIABLE)
+        self.pub = self.create_publisher(Imu, "/imu/data", qos)
+        self.diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
+        self.published = 0
+        self.driver = MtiDriver(
+            DriverConfig(port=port, baudrate=baudrate, rate_hz=rate_hz, source=source,
+                         number_format=number_format, latency_s=latency_s,
+                         calibration=calibration),
+            self._on_measurement)
+        self.create_timer(1.0, self._publish_diagnostics)
+        self.driver.start()
+        self.get_logger().info(f"reading {port} at {baudrate} baud, {rate_hz} Hz")
+
+    def _on_measurement(self, m: ImuMeasurement) -> None:
+        """Reader thread: one Imu message per sample."""
+        msg = Imu()
+        sec, nsec = stamp_msg(m.stamp_s)
+        msg.header.stamp.sec = sec
+        msg.header.stamp.nanosec = nsec
+        msg.header.frame_id = self.frame_id
+        g, a = m.gyro_rad_s, m.accel_m_s2
+        av, la = msg.angular_velocity, msg.linear_acceleration
+        av.x, av.y, av.z = float(g[0]), float(g[1]), float(g[2])
+        la.x, la.y, la.z = float(a[0]), float(a[1]), float(a[2])
+        msg.orientation_covariance = self._orientation_cov
+        msg.angular_velocity_covariance = self._gyro_cov
+        msg.linear_acceleration_covariance = self._accel_cov
+        self.pub.publish(msg)
+        self.published += 1
+
+    def _publish_diagnostics(self) -> None:
+        d = self.driver
+        s, f, c = d.stats, d.parser.stats, d.clock.state()
+        status = DiagnosticStatus()
+        status.name = "imu_driver: MTi"
+        status.hardware_id = f"{s.device.device_id:X}" if s.device else ""
+        problems = []
+        if not d.connected.is_set():
+            problems.append("not connected")
+        if s.last_status_word & (1 << 19):
+            problems.append("clipping")
+        if d.connected.is_set() and not c.converged:
+            problems.append("clock model converging")
+        status.level = DiagnosticStatus.WARN if problems else DiagnosticStatus.OK
+        if not d.connected.is_set() and s.sessions:
+            status.level = DiagnosticStatus.ERROR
+        status.message = ", ".join(problems) or "streaming"
+        values = {
+            "product_code": s.device.product_code if s.device else "",
+            "firmware": s.device.firmware if s.device else "",
+            "published": self.published, "imu_messages": s.imu_messages,
+            "other_messages": s.other_messages, "dropped_samples": s.dropped_samples,
+            "clipped_samples": s.clipped_samples, "status_word": f"0x{s.last_status_word:08X}",
+            "malformed_messages": s.malformed_messages, "time_jumps": s.time_jumps,
+            "sessions": s.sessions, "disconnects": s.disconnects,
+            "setup_failures": s.setup_failures, "device_errors": s.device_errors,
+            "last_error": s.last_error, "frames": f.frames,
+            "checksum_errors": f.checksum_errors, "length_errors": f.length_errors,
+            "packet_errors": f.packet_errors, "skipped_bytes": f.skipped_bytes,
+            "clock_converged": c.converged, "clock_offset_s": f"{c.offset_s:.6f}",
+            "clock_drift_ppm": f"{c.drift_ppm:.2f}", "clock_residual_s": f"{c.residual_s:.2e}",
+            "clock_resets": c.resets,
+        }
+        status.values = [KeyValue(key=k, value=str(v)) for k, v in values.items()]
+        arr = DiagnosticArray()
+        arr.header.stamp = self.get_clock().now().to_msg()
+        arr.status = [status]
+        self.diag_pub.publish(arr)
+
+    def destroy_node(self) -> None:
+        self.driver.stop()
+        super().destroy_node()
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of ``imu_driver_node``."""
+    rclpy.init(args=argv if argv is not None else sys.argv)
+    node = ImuDriverNode()
+    try:
+        rclpy.spin(node)
+    except (KeyboardInterrupt, rclpy.executors.ExternalShutdownException):
+        pass
+    finally:
+        node.destroy_node()
+        if rclpy.ok():
+            rclpy.shutdown()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
