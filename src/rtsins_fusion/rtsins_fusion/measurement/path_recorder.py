@@ -95,7 +95,9 @@ class PathRecorder:
             return None
         if path.points:
             last = path.points[-1]
-            if sample.t_s - last.end_s < max(self.config.min_interval_s, 1e-9):
+            dt_s = sample.t_s - last.end_s
+            # 1 us of slack: stamps k/rate in float are not exact multiples of the interval
+            if dt_s <= 0.0 or dt_s < self.config.min_interval_s - 1e-6:
                 return None
             spacing_m = float(np.linalg.norm(sample.tip_m - last.position_m))
             if spacing_m < self.config.min_spacing_m:
