@@ -34,6 +34,7 @@ from rtsins_fusion.core.frames import (
     euler_to_matrix,
     exp_so3,
     frd_to_flu,
+    log_so3,
     matrix_to_quaternion,
 )
 from rtsins_fusion.core.strapdown import gravity_l
@@ -450,3 +451,138 @@ def default_p0(cfg: FusionConfig, sigma_yaw_rad: float) -> np.ndarray:
         cfg.init_sigma_velocity_m_s, cfg.init_sigma_position_m,
         cfg.init_sigma_accel_bias_m_s2, cfg.init_sigma_gyro_bias_rad_s,
     )
+
+
+# ---------------------------------------------------------------------- Monte Carlo
+@dataclass
+class MonteCarloResult:
+    """Errors and estimated SDs after each measurement update, runs x epochs x 15 states.
+
+    Errors follow the filter convention (truth minus estimate, attitude ``Log(C C_est^T)``).
+    """
+
+    t_s: np.ndarray
+    error: np.ndarray
+    sd: np.ndarray
+    nees: np.ndarray
+    lom_rejected: np.ndarray
+    mdb: np.ndarray
+    n_runs: int
+
+
+def measurement_epochs(scn: Scenario, kind: str) -> np.ndarray:
+    """Stamps of the measurement kind ("rts" or "gnss")."""
+    return rts_times(scn) if kind == "rts" else gnss_times(scn)
+
+
+def monte_carlo(
+    scn: Scenario,
+    runs: range | list[int],
+    kind: str = "rts",
+    model: str = "spherical",
+    sigma_yaw0_rad: float = 5.0 * math.pi / 180.0,
+    testing: bool = True,
+    config: FusionConfig | None = None,
+    block: int = 400,
+) -> MonteCarloResult:
+    """Monte Carlo of the scenario, all runs as one batch of filters (vectorised).
+
+    Run i uses ``default_rng([scn.seed, i])`` exactly as :func:`simulate_run` (same
+    initial error, RTS/GNSS noise and IMU noise), so a run can be replayed through the
+    pipeline. Filters start at t = 0 at the truth less an error drawn from P0.
+    """
+    from rtsins_fusion.core.testing import tested_update
+
+    cfg = config or scn.fusion_config(model=model, testing_enabled=testing)
+    runs = list(runs)
+    n = len(runs)
+    t, g_true, a_true = imu_truth(scn)
+    tau = 1.0 / scn.imu_rate_hz
+    t_rts, t_gnss = rts_times(scn), gnss_times(scn)
+    t_ev = t_rts if kind == "rts" else t_gnss
+    tr_ev = truth_at(scn, t_ev)
+    gens = [np.random.default_rng([scn.seed, i]) for i in runs]
+    init = np.stack([g.standard_normal(15) for g in gens])
+    rts_noise = np.stack([g.standard_normal((t_rts.size, 3)) for g in gens])
+    gnss_noise = np.stack([g.standard_normal((t_gnss.size, 6)) for g in gens])
+    P0 = np.broadcast_to(default_p0(cfg, sigma_yaw0_rad), (n, 15, 15)).copy()
+    tr0 = truth_at(scn, t[:1])
+    ekf = init_from_truth(
+        np.broadcast_to(tr0.C[0], (n, 3, 3)), np.broadcast_to(tr0.r_m[0], (n, 3)),
+        np.broadcast_to(tr0.v_m_s[0], (n, 3)), P0, init, 0.0, cfg,
+    )
+    sig0 = np.sqrt(np.einsum("nii->ni", P0))
+    bias = {"ba": sig0[:, 9:12] * init[:, 9:12], "bg": sig0[:, 12:15] * init[:, 12:15]}
+    cur: dict[str, np.ndarray] = {}
+    sa = cfg.accel_noise_m_s2_sqrt_hz / math.sqrt(tau)
+    sg = cfg.gyro_noise_rad_s_sqrt_hz / math.sqrt(tau)
+    wa = cfg.accel_bias_instability_m_s2 * math.sqrt(tau)
+    wg = cfg.gyro_bias_instability_rad_s * math.sqrt(tau)
+
+    def imu_block(k0: int, k1: int) -> tuple[np.ndarray, np.ndarray]:
+        if k0 == 1:  # sample 0 is drawn too (it is part of each run's stream)
+            e0 = np.stack([g.standard_normal((1, 12)) for g in gens])
+            bias["ba"] = bias["ba"] + wa * e0[:, 0, 6:9]
+            bias["bg"] = bias["bg"] + wg * e0[:, 0, 9:12]
+        e = np.stack([g.standard_normal((k1 - k0, 12)) for g in gens])
+        ba = bias["ba"][:, None] + np.cumsum(wa * e[:, :, 6:9], axis=1)
+        bg = bias["bg"][:, None] + np.cumsum(wg * e[:, :, 9:12], axis=1)
+        bias["ba"], bias["bg"] = ba[:, -1], bg[:, -1]
+        cur.update(k0=k0, ba=ba, bg=bg)
+        accel = a_true[None, k0:k1] + ba + sa * e[:, :, 0:3]
+        gyro = g_true[None, k0:k1] + bg + sg * e[:, :, 3:6]
+        return gyro, accel
+
+    m = t_ev.size
+    err = np.zeros((n, m, 15))
+    sd = np.zeros((n, m, 15))
+    nees = np.zeros((n, m))
+    lom_rej = np.zeros((n, m), bool)
+    mdb_out = np.full((n, m), math.nan)
+    gp_cov, gv_cov = gnss_covariances(scn.alpha0_rad)
+    Lp, Lv = np.linalg.cholesky(gp_cov), np.linalg.cholesky(gv_cov)
+
+    def on_event(f: BatchEKF, ev: Event) -> None:
+        j = ev.index
+        if kind == "rts":
+            p, sig = synth_rts(tr_ev.prism_m[j][None], rts_noise[:, j], cfg)
+            (res,) = _rts_batch(f, p, sig, cfg, testing)
+        else:
+            pos = tr_ev.prism_m[j][None] + gnss_noise[:, j, :3] @ Lp.T
+            vel = tr_ev.prism_v_m_s[j][None] + gnss_noise[:, j, 3:] @ Lv.T
+            d, H = obs.gnss_model(f.C, f.r, f.v, f.omega_b, cfg.lever_arm, pos, vel)
+            R = np.zeros((n, 6, 6))
+            R[:, :3, :3], R[:, 3:, 3:] = gp_cov, gv_cov
+            res = tested_update(f, d, H, R, cfg.alpha0, cfg.beta, testing)
+        k = int(np.searchsorted(t, ev.t_s)) - cur["k0"]
+        e = np.empty((n, 15))
+        e[:, 0:3] = log_so3(tr_ev.C[j][None] @ f.C.transpose(0, 2, 1))
+        e[:, 3:6] = tr_ev.v_m_s[j] - f.v
+        e[:, 6:9] = tr_ev.r_m[j] - f.r
+        e[:, 9:12] = cur["ba"][:, k] - f.ba
+        e[:, 12:15] = cur["bg"][:, k] - f.bg
+        err[:, j] = e
+        sd[:, j] = np.sqrt(np.einsum("nii->ni", f.P))
+        nees[:, j] = np.einsum("ni,ni->n", e, np.linalg.solve(f.P, e[..., None])[..., 0])
+        lom_rej[:, j] = res.lom_rejected
+        if kind == "rts":
+            mdb_out[:, j] = res.mdb[:, -1]
+
+    events = [Event(float(te), kind, j) for j, te in enumerate(t_ev)]
+    run_batch(ekf, t, imu_block, events, on_event, block=block)
+    return MonteCarloResult(t_ev, err, sd, nees, lom_rej, mdb_out, n)
+
+
+def _rts_batch(f: BatchEKF, p: np.ndarray, sig: np.ndarray, cfg: FusionConfig, testing: bool):
+    """RTS update with per-run observations (the pipeline's rts_update takes one)."""
+    from rtsins_fusion.core.testing import tested_update
+
+    n = f.n
+    if cfg.model == "spherical":
+        d, H, _ = obs.spherical_model(f.C, f.r, cfg.lever_arm, p)
+        R = sig[:, :, None] ** 2 * np.eye(3)
+    else:
+        r_obs, R = obs.cartesian_observation(p, sig)
+        d, H = obs.cartesian_model(f.C, f.r, cfg.lever_arm, r_obs)
+    return (tested_update(f, d, H, np.broadcast_to(R, (n, 3, 3)), cfg.alpha0, cfg.beta,
+                          testing),)
