@@ -132,3 +132,78 @@ def simulate_tilted_positions(
         "raw": np.array(raw), "prism_t": np.array(prism), "tip_t": np.array(tips),
         "ground_t": ground_t, "l_n": np.array(l_ns), "c_bn": np.array(c_bns),
     }
+
+
+# --- a whole recording: static poses joined by rotations (for detection, CLI, tests) ---
+
+def simulate_recording(
+    p9: np.ndarray, ups: list[np.ndarray], rng: np.random.Generator, rate_hz: float = 50.0,
+    dwell_s: float = 5.0, transition_s: float = 2.0,
+    sigma_m_s2: float = PAPER_SIGMA_SAMPLE_M_S2, sigma_gyro_rad_s: float = 2e-3,
+    g_m_s2: float = G_VIENNA_M_S2,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Raw (t, accel, gyro) of a calibration run: dwell at each pose, rotate to the next.
+
+    The triad errors ``p9`` act on the recording's own axes (C-eq 5); the transitions rotate
+    the up vector on the great circle between poses with the matching angular rate.
+    """
+    ts, acc, gyr = [], [], []
+    t0 = 0.0
+    n_dw = round(dwell_s * rate_hz)
+    n_tr = round(transition_s * rate_hz)
+    seq = [np.asarray(u, dtype=float) / np.linalg.norm(u) for u in ups]
+    for i, up in enumerate(seq):
+        f = np.repeat((g_m_s2 * up)[None, :], n_dw, axis=0)
+        w = np.zeros((n_dw, 3))
+        if i + 1 < len(seq):
+            nxt = seq[i + 1]
+            ang = float(np.arccos(np.clip(up @ nxt, -1.0, 1.0)))
+            ax = np.cross(up, nxt)
+            if np.linalg.norm(ax) < 1e-9:  # opposite or equal: any perpendicular axis
+                ax = np.cross(up, [1.0, 0.0, 0.0] if abs(up[0]) < 0.9 else [0.0, 1.0, 0.0])
+            ax = ax / np.linalg.norm(ax)
+            s = 0.5 - 0.5 * np.cos(np.linspace(0.0, np.pi, n_tr))  # smooth start and stop
+            th = ang * s
+            u_t = (np.outer(np.cos(th), up) + np.outer(np.sin(th), np.cross(ax, up))
+                   + np.outer(1 - np.cos(th), ax * (ax @ up)))
+            rate = np.gradient(th) * rate_hz
+            f = np.vstack([f, g_m_s2 * u_t])
+            w = np.vstack([w, np.outer(-rate, ax)])  # body sees gravity turn the other way
+        raw = simulate_raw(p9, f) + sigma_m_s2 * rng.standard_normal(f.shape)
+        ts.append(t0 + np.arange(len(f)) / rate_hz)
+        t0 = ts[-1][-1] + 1.0 / rate_hz
+        acc.append(raw)
+        gyr.append(w + sigma_gyro_rad_s * rng.standard_normal(w.shape))
+    return np.concatenate(ts), np.vstack(acc), np.vstack(gyr)
+
+
+def write_imu_bag(path, t_s: np.ndarray, accel_m_s2: np.ndarray, gyro_rad_s: np.ndarray,
+                  t0_unix_s: float = 1.7e9, topic: str = "/imu/data") -> None:
+    """Write sensor_msgs/Imu messages to an MCAP rosbag2 (rosbags, no ROS needed)."""
+    from rosbags.rosbag2 import StoragePlugin, Writer
+
+    from rtsins_fusion.bagio.typestore import smartpole_typestore
+
+    store = smartpole_typestore()
+    imu_t = "sensor_msgs/msg/Imu"
+    imu, hdr = store.types[imu_t], store.types["std_msgs/msg/Header"]
+    tm = store.types["builtin_interfaces/msg/Time"]
+    vec = store.types["geometry_msgs/msg/Vector3"]
+    quat = store.types["geometry_msgs/msg/Quaternion"]
+    cov0 = np.zeros(9)
+    cov_unknown = np.array([-1.0] + [0.0] * 8)
+    with Writer(path, version=9, storage_plugin=StoragePlugin.MCAP) as writer:
+        conn = writer.add_connection(topic, imu_t, typestore=store)
+        for t, a, w in zip(t_s, accel_m_s2, gyro_rad_s, strict=True):
+            ns = round((t0_unix_s + t) * 1e9)
+            msg = imu(
+                header=hdr(stamp=tm(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000),
+                           frame_id="imu_link"),
+                orientation=quat(x=0.0, y=0.0, z=0.0, w=1.0),
+                orientation_covariance=cov_unknown,
+                angular_velocity=vec(x=float(w[0]), y=float(w[1]), z=float(w[2])),
+                angular_velocity_covariance=cov0,
+                linear_acceleration=vec(x=float(a[0]), y=float(a[1]), z=float(a[2])),
+                linear_acceleration_covariance=cov0,
+            )
+            writer.write(conn, ns, store.serialize_cdr(msg, imu_t))

@@ -209,7 +209,8 @@ def markdown(results: dict) -> str:
         for i, nm in enumerate(a["names"]):
             lines.append(f"| {nm} | {a['paper_estimate'][i]} | {_fmt(a['estimate'][i], 2)} | "
                          f"{_fmt(a['sigma'][i], 2)} | {a['paper_sigma'][i]} | "
-                         f"{_fmt(a['sigma_ratio_to_paper'][i], 2)} | {_fmt(a['z_vs_truth'][i], 2)} |")
+                         f"{_fmt(a['sigma_ratio_to_paper'][i], 2)} | "
+                         f"{_fmt(a['z_vs_truth'][i], 2)} |")
         lines += ["", "Global test (C-Table 5):", "",
                   "| model | threshold ours | T ours | accepted | threshold paper | T paper |",
                   "|---|---|---|---|---|---|"]

@@ -1,0 +1,197 @@
+"""YAML files the IMU driver and the fusion node read: accelerometer calibration, mounting,
+IMU noise. Writers and readers; the readers validate and refuse bad files clearly.
+
+Accelerometer calibration (read by imu_driver, parameter ``calibration_file``)::
+
+    type: smartpole/accelerometer_calibration
+    version: 1
+    model: I2                      # I0 | I1 | I2
+    frame: imu_link                # the sensor frame as the driver reports it (FLU)
+    bias_m_s2: [bx, by, bz]
+    matrix: [[..], [..], [..]]     # corrected = matrix @ (raw - bias)
+    parameters / sigmas: {b_x_m_s2, ..., s_x, ..., alpha_zx_rad, ...}
+    g_m_s2, global_test {statistic, threshold, alpha, redundancy, accepted}, n_poses,
+    date (ISO 8601 UTC), source (the data it came from)
+
+The triad model (C-eq 5) is estimated in the frame the data are in. Recordings of
+``/imu/data`` are FLU, so their parameters are FLU parameters. A calibration estimated in the
+paper's FRD body frame is converted with :func:`frd_to_flu` (F = diag(1, -1, -1):
+matrix_flu = F M F, bias_flu = F b); the parameter names then keep their FRD meaning and
+``frame_of_parameters`` says so.
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+from rtsins_fusion.calibration.accel_models import MODELS, PARAM_NAMES, AccelCalibration
+
+ACCEL_TYPE = "smartpole/accelerometer_calibration"
+MOUNTING_TYPE = "smartpole/imu_mounting"
+NOISE_TYPE = "smartpole/imu_noise"
+FLU = np.diag([1.0, -1.0, -1.0])
+_UNITS = ("_m_s2",) * 3 + ("",) * 3 + ("_rad",) * 3
+# F-Table 1 quantities with their units in the key
+NOISE_KEYS = (
+    "accel_white_noise_ug_per_sqrt_hz",
+    "gyro_white_noise_deg_s_per_sqrt_hz",
+    "accel_bias_instability_m_s2",
+    "gyro_bias_instability_deg_s",
+)
+
+
+class CalibrationFileError(ValueError):
+    """A calibration file that cannot be used."""
+
+
+def now_iso() -> str:
+    """Current UTC time, ISO 8601."""
+    return _dt.datetime.now(_dt.UTC).replace(microsecond=0).isoformat()
+
+
+def frd_to_flu(bias_m_s2: np.ndarray, matrix: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Bias and matrix of a correction estimated on FRD axes, for FLU raw data."""
+    return FLU @ np.asarray(bias_m_s2), FLU @ np.asarray(matrix) @ FLU
+
+
+def accel_calibration_dict(
+    cal: AccelCalibration, source: str, frame_of_data: str = "imu_link", date: str | None = None,
+) -> dict:
+    """Mapping of the accelerometer calibration file (see module docstring)."""
+    bias, mat = cal.bias_m_s2, cal.matrix
+    if frame_of_data == "frd":
+        bias, mat = frd_to_flu(bias, mat)
+    u = MODELS[cal.model]
+    keys = [n + s for n, s in zip(PARAM_NAMES, _UNITS, strict=True)][:u]
+    return {
+        "type": ACCEL_TYPE,
+        "version": 1,
+        "model": cal.model,
+        "frame": "imu_link",
+        "frame_note": "sensor frame as the IMU driver reports it: x forward, y left, z up",
+        "frame_of_parameters": "imu_link" if frame_of_data != "frd" else "body FRD",
+        "bias_m_s2": [float(v) for v in bias],
+        "matrix": [[float(v) for v in row] for row in mat],
+        "parameters": {k: float(v) for k, v in zip(keys, cal.params[:u], strict=True)},
+        "sigmas": {k: float(v) for k, v in zip(keys, cal.sigmas, strict=True)},
+        "covariance": [[float(v) for v in row] for row in cal.cov],
+        "g_m_s2": float(cal.g_m_s2),
+        "global_test": cal.test.to_dict(),
+        "n_poses": len(cal.pose_names),
+        "date": date or now_iso(),
+        "source": source,
+        "software": "rtsins_fusion.calibration (Thalmann, Zechner & Neuner 2020)",
+    }
+
+
+def write_yaml(path: Path, data: dict) -> Path:
+    """Write a mapping as YAML (block style, key order kept)."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(yaml.safe_dump(data, sort_keys=False))
+    return path
+
+
+def write_accel_calibration(path: Path, cal: AccelCalibration, source: str,
+                            frame_of_data: str = "imu_link") -> Path:
+    """Write the accelerometer calibration file the IMU driver applies."""
+    return write_yaml(path, accel_calibration_dict(cal, source, frame_of_data))
+
+
+def _load(path: Path, kind: str) -> dict:
+    try:
+        data = yaml.safe_load(Path(path).read_text())
+    except (OSError, yaml.YAMLError) as exc:
+        raise CalibrationFileError(f"{path}: cannot read YAML: {exc}") from exc
+    if not isinstance(data, dict) or data.get("type") != kind:
+        raise CalibrationFileError(f"{path}: not a {kind} file")
+    return data
+
+
+def read_accel_calibration(path: Path) -> dict:
+    """Read and validate an accelerometer calibration; adds numpy ``bias`` and ``M``."""
+    d = _load(path, ACCEL_TYPE)
+    if d.get("model") not in MODELS:
+        raise CalibrationFileError(f"{path}: model must be one of {sorted(MODELS)}")
+    bias = np.asarray(d.get("bias_m_s2"), dtype=float)
+    mat = np.asarray(d.get("matrix"), dtype=float)
+    if bias.shape != (3,) or mat.shape != (3, 3):
+        raise CalibrationFileError(f"{path}: bias_m_s2 must have 3 values and matrix be 3x3")
+    if not (np.all(np.isfinite(bias)) and np.all(np.isfinite(mat))):
+        raise CalibrationFileError(f"{path}: non-finite bias or matrix")
+    if abs(np.linalg.det(mat)) < 0.5 or np.max(np.abs(mat - np.eye(3))) > 0.2:
+        raise CalibrationFileError(f"{path}: matrix is far from identity (not a triad "
+                                   "calibration?)")
+    if d.get("frame") != "imu_link":
+        raise CalibrationFileError(f"{path}: frame must be imu_link, got {d.get('frame')!r}")
+    d["bias"] = bias
+    d["M"] = mat
+    return d
+
+
+def apply_accel_calibration(d: dict, raw_m_s2: np.ndarray) -> np.ndarray:
+    """corrected = matrix @ (raw - bias) for rows of raw readings."""
+    return (np.asarray(raw_m_s2) - d["bias"]) @ d["M"].T
+
+
+def write_mounting(path: Path, mounting_rad: np.ndarray, cov_rad2: np.ndarray, test: dict,
+                   pole_length_m: float, accel_model: str, source: str) -> Path:
+    """Write the mounting file (C-eq 7: roll and pitch of the IMU w.r.t. the pole)."""
+    gon = 200.0 / np.pi
+    sig = np.sqrt(np.diag(cov_rad2))
+    return write_yaml(path, {
+        "type": MOUNTING_TYPE, "version": 1,
+        "frame_note": "body FRD w.r.t. pole frame (z prism->tip, x in the x_b-z_b plane)",
+        "phi_pb_rad": float(mounting_rad[0]), "theta_pb_rad": float(mounting_rad[1]),
+        "phi_pb_gon": float(mounting_rad[0] * gon), "theta_pb_gon": float(mounting_rad[1] * gon),
+        "sigmas": {"phi_pb_rad": float(sig[0]), "theta_pb_rad": float(sig[1])},
+        "covariance_rad2": [[float(v) for v in r] for r in cov_rad2],
+        "pole_length_m": float(pole_length_m), "accel_model": accel_model,
+        "global_test": test, "date": now_iso(), "source": source,
+    })
+
+
+def read_mounting(path: Path) -> dict:
+    """Read and validate a mounting file; adds numpy ``mounting_rad``."""
+    d = _load(path, MOUNTING_TYPE)
+    m = np.array([d.get("phi_pb_rad", np.nan), d.get("theta_pb_rad", np.nan)], dtype=float)
+    if not np.all(np.isfinite(m)) or np.any(np.abs(m) > 0.5):
+        raise CalibrationFileError(f"{path}: mounting angles missing or implausible")
+    d["mounting_rad"] = m
+    return d
+
+
+def write_noise(path: Path, noise: dict, source: str, extra: dict | None = None) -> Path:
+    """Write the IMU noise file for the fusion (F-Table 1 quantities, units in the keys)."""
+    missing = [k for k in NOISE_KEYS if k not in noise]
+    if missing:
+        raise CalibrationFileError(f"noise values missing: {missing}")
+    return write_yaml(path, {
+        "type": NOISE_TYPE, "version": 1,
+        "imu_noise": {k: float(noise[k]) for k in NOISE_KEYS},
+        "notes": {
+            "accel_white_noise_ug_per_sqrt_hz": "sqrt(S_a), F-Table 1; ADEV at tau = 1 s",
+            "gyro_white_noise_deg_s_per_sqrt_hz": "sqrt(S_g), F-Table 1; ADEV at tau = 1 s",
+            "accel_bias_instability_m_s2": "sqrt(S_ba), F-Table 1; ADEV minimum / 0.664",
+            "gyro_bias_instability_deg_s": "sqrt(S_bg), F-Table 1; ADEV minimum / 0.664",
+        },
+        **(extra or {}), "date": now_iso(), "source": source,
+    })
+
+
+def read_noise(path: Path) -> dict:
+    """Read the noise file; returns the F-Table 1 values and their SI equivalents."""
+    d = _load(path, NOISE_TYPE)
+    n = d.get("imu_noise", {})
+    vals = {k: float(n[k]) for k in NOISE_KEYS if k in n}
+    if len(vals) != len(NOISE_KEYS) or not all(np.isfinite(v) and v > 0 for v in vals.values()):
+        raise CalibrationFileError(f"{path}: imu_noise needs positive {list(NOISE_KEYS)}")
+    deg = np.pi / 180.0
+    vals["accel_white_noise_m_s2_per_sqrt_hz"] = vals[NOISE_KEYS[0]] * 1e-6 * 9.80665
+    vals["gyro_white_noise_rad_s_per_sqrt_hz"] = vals[NOISE_KEYS[1]] * deg
+    vals["gyro_bias_instability_rad_s"] = vals[NOISE_KEYS[3]] * deg
+    return vals

@@ -1,0 +1,86 @@
+"""Read IMU recordings: a rosbag2 bag of ``/imu/data`` (sensor_msgs/Imu) or a raw CSV capture.
+
+Values stay in the frame the driver reports (``imu_link``: x forward, y left, z up, REP-145);
+time is header.stamp in seconds.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from rtsins_fusion.calibration.accel_models import CalibrationInputError
+
+IMU_TYPE = "sensor_msgs/msg/Imu"
+CSV_COLUMNS = ("t_s", "gyro_x_rad_s", "gyro_y_rad_s", "gyro_z_rad_s",
+               "accel_x_m_s2", "accel_y_m_s2", "accel_z_m_s2")
+
+
+@dataclass
+class ImuRecording:
+    """Samples of one recording (FLU sensor frame)."""
+
+    t_s: np.ndarray
+    accel_m_s2: np.ndarray
+    gyro_rad_s: np.ndarray
+    source: str
+    frame: str = "imu_link (FLU: x forward, y left, z up)"
+
+
+def read_imu_bag(path: Path, topic: str = "/imu/data") -> ImuRecording:
+    """Read sensor_msgs/Imu messages of ``topic`` from a rosbag2 directory (MCAP or sqlite3)."""
+    from rosbags.rosbag2 import Reader
+
+    from rtsins_fusion.bagio.typestore import smartpole_typestore
+
+    store = smartpole_typestore()
+    rows = []
+    with Reader(Path(path)) as reader:
+        conns = [c for c in reader.connections if c.topic == topic]
+        if not conns:
+            topics = sorted({c.topic for c in reader.connections})
+            raise CalibrationInputError(f"{path}: no topic {topic!r} (topics: {topics})")
+        for conn, _, raw in reader.messages(connections=conns):
+            if conn.msgtype != IMU_TYPE:
+                raise CalibrationInputError(f"{topic} has type {conn.msgtype}, not {IMU_TYPE}")
+            m = store.deserialize_cdr(raw, IMU_TYPE)
+            la, av = m.linear_acceleration, m.angular_velocity
+            rows.append((m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec,
+                         av.x, av.y, av.z, la.x, la.y, la.z))
+    if not rows:
+        raise CalibrationInputError(f"{path}: topic {topic} has no messages")
+    arr = np.array(rows)
+    arr = arr[np.argsort(arr[:, 0], kind="stable")]
+    return ImuRecording(arr[:, 0], arr[:, 4:7], arr[:, 1:4], f"bag {Path(path).name} {topic}")
+
+
+def read_imu_csv(path: Path) -> ImuRecording:
+    """Read a raw capture with header ``t_s,gyro_x_rad_s,...,accel_z_m_s2``."""
+    path = Path(path)
+    header = path.read_text().splitlines()[0].strip().split(",")
+    missing = [c for c in CSV_COLUMNS if c not in header]
+    if missing:
+        raise CalibrationInputError(f"{path}: missing columns {missing}")
+    data = np.genfromtxt(path, delimiter=",", skip_header=1)
+    data = np.atleast_2d(data)
+    col = {c: header.index(c) for c in CSV_COLUMNS}
+    t = data[:, col["t_s"]]
+    acc = data[:, [col["accel_x_m_s2"], col["accel_y_m_s2"], col["accel_z_m_s2"]]]
+    gyr = data[:, [col["gyro_x_rad_s"], col["gyro_y_rad_s"], col["gyro_z_rad_s"]]]
+    return ImuRecording(t, acc, gyr, f"csv {path.name}")
+
+
+def read_recording(path: Path, topic: str = "/imu/data") -> ImuRecording:
+    """Bag directory / .mcap / .db3 file, or .csv capture."""
+    path = Path(path)
+    if not path.exists():
+        raise CalibrationInputError(f"{path} does not exist")
+    if path.suffix == ".csv":
+        return read_imu_csv(path)
+    if path.is_file() and path.suffix in (".mcap", ".db3"):
+        path = path.parent
+    if path.is_dir():
+        return read_imu_bag(path, topic)
+    raise CalibrationInputError(f"{path}: not a bag directory or a .csv capture")
