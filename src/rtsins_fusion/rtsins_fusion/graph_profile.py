@@ -46,7 +46,7 @@ import yaml
 PACKAGE = "rtsins_fusion"
 PROFILES_FILE = "graph.yaml"
 ON_EXIT_POLICIES = ("fail", "shutdown", "ignore")
-_SOURCE_ROOT = Path(__file__).resolve().parents[2]  # src/rtsins_fusion in the source tree
+_SOURCE_SRC = Path(__file__).resolve().parents[2]  # the src/ directory of the source tree
 _SUBST = re.compile(r"\$\{([A-Za-z_][A-Za-z0-9_]*)\}")
 _NODE_KEYS = {
     "name", "package", "executable", "command", "parameters", "remappings", "arguments",
@@ -148,7 +148,7 @@ def package_share(package: str) -> Path:
         return Path(get_package_share_directory(package))
     except (ImportError, LookupError, ValueError):
         pass
-    source = _SOURCE_ROOT.parent / package
+    source = _SOURCE_SRC / package
     if source.is_dir():
         return source
     raise ProfileError(f"package {package!r} is not installed (build the workspace)")
@@ -162,7 +162,7 @@ def resolve_file(ref: str) -> Path:
     """
     if ref.startswith("pkg://"):
         package, _, rel = ref[len("pkg://"):].partition("/")
-        candidates = [package_share(package) / rel, _SOURCE_ROOT.parent / package / rel]
+        candidates = [package_share(package) / rel, _SOURCE_SRC / package / rel]
     else:
         candidates = [Path(ref).expanduser()]
     for path in candidates:

@@ -24,6 +24,7 @@ from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseStamped, PoseWithCovarianceStamped
 from nav_msgs.msg import Odometry, Path
+from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 from rclpy.task import Future
@@ -158,7 +159,12 @@ class MeasurementNode(Node):
         )
         self.create_subscription(FilterStatus, STATUS_TOPIC, self._on_status, sensor)
         self.create_subscription(Odometry, ODOMETRY_TOPIC, self._on_odometry, sensor)
-        self.create_service(MeasurePoint, "/measurement/measure_point", self._on_measure_point)
+        # the service waits for the window: its task must not hold the default (exclusive)
+        # callback group, or the tip epochs it waits for would never be delivered
+        self.create_service(
+            MeasurePoint, "/measurement/measure_point", self._on_measure_point,
+            callback_group=ReentrantCallbackGroup(),
+        )
         self.create_service(SetPath, "/measurement/set_path", self._on_set_path)
         self.create_timer(0.1, self._on_tick)
         self.create_timer(1.0, self._publish_diagnostics)

@@ -169,11 +169,22 @@ class ReplayNode(Node):
         self._stop.set()
 
     # --- playing ---------------------------------------------------------------------------
+    def _publish(self, publisher, msg) -> bool:
+        """Publish; on a shut-down context (Ctrl-C, SIGTERM) stop playing instead of failing."""
+        try:
+            publisher.publish(msg)
+            return True
+        except Exception:
+            if self.context.ok():
+                raise
+            self.stop()
+            return False
+
     def _publish_clock(self, t_ns: int) -> None:
         if self.publish_clock:
             msg = Clock()
             msg.clock.sec, msg.clock.nanosec = divmod(int(t_ns), 1_000_000_000)
-            self.clock_pub.publish(msg)
+            self._publish(self.clock_pub, msg)
 
     def _wait_for_subscribers(self) -> None:
         deadline = time.monotonic() + self.wait_timeout_s
@@ -205,6 +216,9 @@ class ReplayNode(Node):
         start_ns = self.reader.start_time + int(self.start_offset_s * 1e9)
         for conn, t_ns, raw in self.reader.messages(connections=self.connections, start=start_ns):
             while not self._stop.is_set():
+                if not self.context.ok():
+                    self.stop()
+                    break
                 now = time.monotonic()
                 with self._lock:
                     bag_now = self._bag_now_ns(now)
@@ -217,22 +231,24 @@ class ReplayNode(Node):
                     break
                 wait_s = (t_ns - bag_now) * 1e-9 / rate if not paused else _MAX_SLEEP_S
                 time.sleep(max(0.0, min(wait_s, next_clock_s - now, _MAX_SLEEP_S)))
-            if self._stop.is_set():
+            if self._stop.is_set() or not self._publish(self.publishers_by_topic[conn.topic],
+                                                        bytes(raw)):
                 break
-            self.publishers_by_topic[conn.topic].publish(bytes(raw))
             self.counts[conn.topic] += 1
             sent += 1
             last_ns = t_ns
-        self._publish_clock(last_ns)
         if not self._stop.is_set():
+            self._publish_clock(last_ns)
             # reliable delivery of the tail before the process ends
             for pub in self.publishers_by_topic.values():
                 pub.wait_for_all_acked(Duration(seconds=ACK_TIMEOUT_S))
         summary = ", ".join(f"{t}: {n}" for t, n in self.counts.items())
-        self.get_logger().info(
-            f"replay {'stopped' if self._stop.is_set() else 'finished'}: {sent} messages in "
-            f"{time.monotonic() - started:.1f} s ({summary})"
-        )
+        text = (f"replay {'stopped' if self._stop.is_set() else 'finished'}: {sent} messages in "
+                f"{time.monotonic() - started:.1f} s ({summary})")
+        if self.context.ok():
+            self.get_logger().info(text)
+        else:  # after Ctrl-C the logger's /rosout publisher is gone
+            print(f"replay: {text}", flush=True)
 
     def hold_clock(self) -> None:
         """After the end: keep publishing the last bag time until stopped."""
@@ -274,7 +290,9 @@ def main(args: list[str] | None = None) -> int:
         node.stop()
     finally:
         node.close()
-        executor.shutdown(timeout_sec=1.0)
+        # stop the spinning thread before the node and the context go away
+        executor.shutdown(timeout_sec=2.0)
+        spinner.join(timeout=2.0)
         node.destroy_node()
         rclpy.try_shutdown()
     return 0

@@ -1,0 +1,61 @@
+# Parameters of fusion_node (and of smartpole-offline, which reads this same file).
+# Every name under "core" is a field of rtsins_fusion.core.config.FusionConfig; SI units,
+# angles in rad. Body frame FRD (x forward, y right, z down), l-frame z down (docs/interfaces.md).
+# Defaults: the paper's simulation (Thalmann & Neuner 2024, F-Table 1, Sect. "Simulation studies").
+/**:
+  ros__parameters:
+    # --- core: geometry -----------------------------------------------------------------
+    lever_arm_m: [-0.002, -0.012, -0.238]      # IMU -> prism centre, body FRD
+    tip_vector_m: [-0.002, -0.012, 1.162]      # IMU -> pole tip, body FRD
+    # mounting: with pole_length_m > 0 the tip vector is computed instead,
+    # tip = lever_arm_m + C_p^b(mounting_rpy_rad) [0, 0, pole_length_m] (F-eq C15)
+    pole_length_m: 0.0
+    mounting_rpy_rad: [0.0, 0.0, 0.0]
+    # --- core: IMU stochastic model (F-Table 1) -----------------------------------------
+    accel_noise_m_s2_sqrt_hz: 0.001569064      # 160 ug/sqrt(Hz)
+    gyro_noise_rad_s_sqrt_hz: 0.00017453292519943296   # 0.01 deg/s/sqrt(Hz)
+    accel_bias_instability_m_s2: 0.00015
+    gyro_bias_instability_rad_s: 4.363323129985824e-05
+    # --- core: initial uncertainty and alignment ----------------------------------------
+    init_sigma_roll_pitch_rad: 0.008726646259971648
+    init_sigma_velocity_m_s: 0.01
+    init_sigma_position_m: 0.005
+    init_sigma_accel_bias_m_s2: 0.01
+    init_sigma_gyro_bias_rad_s: 0.0008726646259971648
+    yaw_hypotheses: 12
+    yaw_ready_sd_rad: 0.017453292519943295     # ready when yaw is known to 1 deg
+    yaw_bank_ready_weight: 0.99
+    static_window_s: 1.0
+    static_accel_tol_m_s2: 0.05
+    static_gyro_tol_rad_s: 0.008726646259971648
+    # --- core: RTS stochastic model -----------------------------------------------------
+    sigma_distance_m: 0.003
+    sigma_angle_rad: 4.71238898038469e-06      # 0.3 mgon
+    sigma_atr_m: 0.0018
+    use_observation_sigmas: true               # take the driver's per-observation sigmas
+    # --- core: testing (F-eq 18-20) and model -------------------------------------------
+    alpha0: 0.002
+    beta: 0.2
+    testing_enabled: true
+    model: spherical                           # spherical (F-eq 13-17) or cartesian (F-eq 9-10)
+    # --- core: pipeline -----------------------------------------------------------------
+    reorder_buffer_s: 0.2      # stamps may arrive this late (RTS latency, DDS, other hosts)
+    max_imu_gap_s: 0.05        # a longer IMU pause cannot be bridged: the filter re-aligns
+    coast_after_s: 0.5         # no RTS update for this long: phase "coasting"
+    output_rate_hz: 50.0       # outputs between updates (every update epoch is output too)
+    # --- core: gravity and earth ----------------------------------------------------------
+    latitude_rad: 0.8412486994612669
+    height_m: 200.0
+    gravity_m_s2: .nan         # NaN: normal gravity at latitude and height
+    earth_rotation: false
+    alpha0_orientation_rad: 0.0
+    # --- node ---------------------------------------------------------------------------
+    world_frame_id: rts_enu
+    body_frame_id: base_link
+    filter_frame_id: rts
+    imu_topic: /imu/data
+    rts_topic: /rts/observation
+    input_reliability: reliable   # best_effort also matches best-effort publishers
+    queue_depth: 2000
+    diagnostics_period_s: 1.0
+    input_timeout_s: 1.0

@@ -1,0 +1,108 @@
+"""Messages in, fusion outputs out: what the fusion node and offline processing share.
+
+A :class:`FusionSession` takes input messages (rclpy message objects, from DDS or from a bag),
+converts them with :mod:`rtsins_fusion.nodes.conversions` and feeds the core's
+``FusionPipeline``, which owns the reorder buffer, the alignment and the filter. Because the
+node and ``smartpole-offline`` both go through this class, the same messages in the same order
+give bit-identical outputs. It also keeps the counters that FilterStatus and the diagnostics
+report. Free of rclpy.
+"""
+
+from __future__ import annotations
+
+from collections import Counter
+from typing import Any
+
+from rtsins_fusion.core.config import FusionConfig
+from rtsins_fusion.core.pipeline import FusionPipeline
+from rtsins_fusion.core.types import FusionOutput
+from rtsins_fusion.nodes.conversions import (
+    InputRejectedError,
+    StatusCounters,
+    imu_from_msg,
+    rts_from_msg,
+)
+
+# pipeline reasons that are statistical decisions about good data, not bad inputs
+OBSERVATION_REASONS = ("rts_observation_removed", "rts_epoch_rejected")
+# reasons that are part of normal operation: RTS epochs before the filter can use them
+EXPECTED_REASONS = ("rts_before_alignment", "rts_no_distance_for_alignment")
+# pipeline reasons that report an event while the input itself was used
+EVENT_REASONS = ("imu_gap",)
+
+
+class FusionSession:
+    """Feed input messages to a FusionPipeline and count what happens to them.
+
+    Parameters
+    ----------
+    config : FusionConfig
+        The core's configuration.
+    """
+
+    def __init__(self, config: FusionConfig) -> None:
+        self.config = config
+        self.pipeline = FusionPipeline(config)
+        self.received: Counter[str] = Counter()
+        self.boundary_rejected: Counter[str] = Counter()
+        self.last_stamp_s: dict[str, float] = {}
+        self._reported: Counter[str] = Counter()
+
+    def add_imu_msg(self, msg: Any) -> list[FusionOutput]:
+        """Convert and queue one ``sensor_msgs/Imu``; return the outputs that became due."""
+        self.received["imu"] += 1
+        sample = imu_from_msg(msg)
+        self.last_stamp_s["imu"] = sample.t_s
+        return self.pipeline.add_imu(sample)
+
+    def add_rts_msg(self, msg: Any) -> list[FusionOutput]:
+        """Convert and queue one ``rtsins_msgs/RtsObservation``; return the due outputs."""
+        self.received["rts"] += 1
+        try:
+            ob = rts_from_msg(msg)
+        except InputRejectedError as exc:
+            self.boundary_rejected[exc.reason] += 1
+            return []
+        self.last_stamp_s["rts"] = ob.t_s
+        return self.pipeline.add_rts(ob)
+
+    def flush(self) -> list[FusionOutput]:
+        """Process everything still buffered (end of a bag)."""
+        return self.pipeline.flush()
+
+    def rejected(self) -> dict[str, int]:
+        """All rejections so far by reason: the boundary's and the pipeline's."""
+        out = Counter(self.boundary_rejected)
+        out.update(self.pipeline.rejected)
+        return dict(sorted(out.items()))
+
+    def new_rejections(self) -> dict[str, int]:
+        """Rejections since the previous call, by reason (for log messages)."""
+        now = Counter(self.rejected())
+        new = {k: v - self._reported[k] for k, v in now.items() if v > self._reported[k]}
+        self._reported = now
+        return new
+
+    def bad_inputs(self) -> dict[str, int]:
+        """Rejections of bad inputs only (not test decisions, not the wait for alignment)."""
+        skip = set(OBSERVATION_REASONS) | set(EXPECTED_REASONS) | set(EVENT_REASONS)
+        return {k: v for k, v in self.rejected().items() if k not in skip}
+
+    def counters(self) -> StatusCounters:
+        """Counters for FilterStatus."""
+        rejected = self.rejected()
+        observations = sum(rejected.get(k, 0) for k in OBSERVATION_REASONS)
+        dropped = self.bad_inputs()
+        inputs = sum(dropped.values())
+        imu_rejected = sum(v for k, v in dropped.items() if k.startswith("imu_"))
+        return StatusCounters(
+            imu_samples=self.received["imu"] - imu_rejected,
+            updates=int(self.pipeline.accepted.get("rts", 0)),
+            rejected_observations=observations,
+            rejected_inputs=inputs,
+        )
+
+    def buffered(self) -> int:
+        """Inputs waiting in the pipeline's reorder buffer (0 if it does not say)."""
+        heap = getattr(self.pipeline, "_heap", None)
+        return len(heap) if heap is not None else 0

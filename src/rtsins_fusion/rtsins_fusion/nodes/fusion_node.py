@@ -1,0 +1,260 @@
+"""``fusion_node``: the tightly coupled RTS/INS filter in the live graph (a thin adapter).
+
+Subscribes ``/imu/data`` and ``/rts/observation``, hands every message to a
+:class:`~rtsins_fusion.fusion_session.FusionSession` (conversion to the core's frames and the
+core's ``FusionPipeline``: reorder buffer, alignment, filter) and publishes what comes out:
+``/fusion/odometry`` (rts_enu -> base_link), ``/fusion/tip``, ``/fusion/tip_covariance``,
+``/fusion/status`` and ``/diagnostics``. Offline processing uses the same session, so a replayed
+bag and ``smartpole-offline`` agree.
+
+Parameters: every field of ``FusionConfig`` under its own name, plus the node's own
+(:data:`rtsins_fusion.fusion_parameters.NODE_DEFAULTS`); see ``config/fusion.yaml``.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+import time
+from collections import Counter
+
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import PointStamped, PoseWithCovarianceStamped
+from nav_msgs.msg import Odometry
+from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.node import Node
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import Imu
+
+from rtsins_fusion import fusion_parameters
+from rtsins_fusion.core.types import FusionOutput
+from rtsins_fusion.fusion_session import EXPECTED_REASONS, OBSERVATION_REASONS, FusionSession
+from rtsins_fusion.graph_topics import (
+    DIAGNOSTICS_TOPIC,
+    ODOMETRY_TOPIC,
+    STATUS_TOPIC,
+    TIP_COVARIANCE_TOPIC,
+    TIP_TOPIC,
+)
+from rtsins_fusion.nodes.node_runner import run_node
+from rtsins_fusion.nodes.output_messages import output_messages
+from rtsins_msgs.msg import FilterStatus, RtsObservation
+
+OUTPUT_DEPTH = 100
+
+
+class FusionNode(Node):
+    """ROS adapter around a FusionSession."""
+
+    def __init__(self) -> None:
+        super().__init__(fusion_parameters.NODE_NAME)
+        dynamic = ParameterDescriptor(dynamic_typing=True)
+        for name, default in fusion_parameters.all_defaults().items():
+            self.declare_parameter(name, default, dynamic)
+        values = {name: self.get_parameter(name).value
+                  for name in fusion_parameters.all_defaults()}
+        self.settings, _ = fusion_parameters.split(values)
+        self.config = fusion_parameters.fusion_config(values)
+        self.session = FusionSession(self.config)
+        s = self.settings
+        reliability = {"reliable": ReliabilityPolicy.RELIABLE,
+                       "best_effort": ReliabilityPolicy.BEST_EFFORT}.get(s["input_reliability"])
+        if reliability is None:
+            raise ValueError(f"input_reliability must be reliable or best_effort, "
+                             f"got {s['input_reliability']!r}")
+        qos_in = QoSProfile(depth=int(s["queue_depth"]), reliability=reliability)
+        self.create_subscription(Imu, s["imu_topic"], self._on_imu, qos_in)
+        self.create_subscription(RtsObservation, s["rts_topic"], self._on_rts, qos_in)
+        qos_out = QoSProfile(depth=OUTPUT_DEPTH, reliability=ReliabilityPolicy.RELIABLE)
+        self.publishers_by_topic = {
+            ODOMETRY_TOPIC: self.create_publisher(Odometry, ODOMETRY_TOPIC, qos_out),
+            TIP_TOPIC: self.create_publisher(PointStamped, TIP_TOPIC, qos_out),
+            TIP_COVARIANCE_TOPIC: self.create_publisher(PoseWithCovarianceStamped,
+                                                        TIP_COVARIANCE_TOPIC, qos_out),
+            STATUS_TOPIC: self.create_publisher(FilterStatus, STATUS_TOPIC, qos_out),
+        }
+        self.diag_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, 10)
+        self.phase = "waiting"
+        self.last_output: FusionOutput | None = None
+        self.published = 0
+        self.callback_errors = 0
+        self._last_arrival_ns: dict[str, int | None] = {"imu": None, "rts": None}
+        self._window_counts = {"imu": 0, "rts": 0}
+        self._window_start_ns = self.get_clock().now().nanoseconds
+        self._stale_reported: set[str] = set()
+        self._pending_rejections: Counter[str] = Counter()
+        self._last_rejection_log_s = -math.inf
+        self.create_timer(float(s["diagnostics_period_s"]), self._publish_diagnostics)
+        self.get_logger().info(
+            f"fusion ready for input: model {self.config.model}, reorder buffer "
+            f"{self.config.reorder_buffer_s} s, lever arm {self.config.lever_arm_m} m, "
+            f"tip vector {self.config.tip_vector_m} m; waiting for a static start"
+        )
+
+    # --- inputs ----------------------------------------------------------------------------
+    def _arrived(self, kind: str) -> None:
+        self._last_arrival_ns[kind] = self.get_clock().now().nanoseconds
+        self._window_counts[kind] += 1
+        if kind in self._stale_reported:
+            self._stale_reported.discard(kind)
+            self.get_logger().info(f"{kind} input is back")
+
+    def _on_imu(self, msg: Imu) -> None:
+        self._arrived("imu")
+        self._handle(self.session.add_imu_msg, msg)
+
+    def _on_rts(self, msg: RtsObservation) -> None:
+        self._arrived("rts")
+        self._handle(self.session.add_rts_msg, msg)
+
+    def _handle(self, add, msg) -> None:
+        try:
+            outputs = add(msg)
+        except Exception as exc:  # the node must outlive any single bad message
+            self.callback_errors += 1
+            self.get_logger().error(f"input dropped, the core raised {type(exc).__name__}: {exc}")
+            return
+        for out in outputs:
+            self._publish(out)
+        for reason, n in self.session.new_rejections().items():
+            if reason in OBSERVATION_REASONS or reason in EXPECTED_REASONS:
+                continue  # normal operation: in /fusion/status and the diagnostics
+            self._pending_rejections[reason] += n
+        if self._pending_rejections and time.monotonic() - self._last_rejection_log_s > 1.0:
+            self._log_rejections()
+
+    def _log_rejections(self) -> None:
+        # at most one line a second, but every rejection is in it
+        total = self.session.rejected()
+        text = ", ".join(f"{k} +{v} (total {total[k]})"
+                         for k, v in sorted(self._pending_rejections.items()))
+        if "imu_gap" in self._pending_rejections:
+            text += " (an IMU gap longer than max_imu_gap_s: the filter re-aligns)"
+        self.get_logger().warning(f"bad input: {text}")
+        self._pending_rejections.clear()
+        self._last_rejection_log_s = time.monotonic()
+
+    # --- outputs ---------------------------------------------------------------------------
+    def _publish(self, out: FusionOutput) -> None:
+        self._track_phase(out)
+        msgs = output_messages(out, self.settings, self.config.model, self.session.counters())
+        for topic, msg in msgs.items():
+            self.publishers_by_topic[topic].publish(msg)
+        self.last_output = out
+        self.published += 1
+
+    def _track_phase(self, out: FusionOutput) -> None:
+        if out.phase == self.phase:
+            return
+        log = self.get_logger()
+        if out.phase == "tracking" and self.phase == "aligning":
+            log.info(f"READY: aligned at t={out.t_s:.3f} s, yaw sd "
+                     f"{math.degrees(out.yaw_sd_rad):.2f} deg, tilt "
+                     f"{math.degrees(out.tilt_rad):.1f} deg")
+        elif out.phase == "coasting":
+            log.warning(f"coasting: no RTS update for {self.config.coast_after_s} s "
+                        f"(inertial only, covariance growing) at t={out.t_s:.3f} s")
+        elif out.phase == "waiting" and self.phase in ("tracking", "coasting", "aligning"):
+            log.warning(f"alignment lost at t={out.t_s:.3f} s (input gap too long): "
+                        "hold the pole still to re-align")
+        else:
+            log.info(f"phase {self.phase} -> {out.phase} at t={out.t_s:.3f} s")
+        self.phase = out.phase
+
+    # --- diagnostics -----------------------------------------------------------------------
+    def _publish_diagnostics(self) -> None:
+        if self._pending_rejections:
+            self._log_rejections()
+        now_ns = self.get_clock().now().nanoseconds
+        window_s = max((now_ns - self._window_start_ns) * 1e-9, 1e-9)
+        rates = {k: n / window_s for k, n in self._window_counts.items()}
+        self._window_counts = dict.fromkeys(self._window_counts, 0)
+        self._window_start_ns = now_ns
+        timeout_s = float(self.settings["input_timeout_s"])
+        msg = DiagnosticArray()
+        msg.header.stamp = self.get_clock().now().to_msg()
+        name = self.get_name()
+
+        inputs_level, problems = DiagnosticStatus.OK, []
+        values = []
+        for kind in ("imu", "rts"):
+            last = self._last_arrival_ns[kind]
+            age_s = math.inf if last is None else (now_ns - last) * 1e-9
+            values += [(f"{kind}_rate_hz", f"{rates[kind]:.1f}"),
+                       (f"{kind}_received", str(self.session.received[kind])),
+                       (f"{kind}_age_s", "never" if last is None else f"{age_s:.2f}"),
+                       (f"{kind}_last_stamp_s",
+                        f"{self.session.last_stamp_s.get(kind, math.nan):.6f}")]
+            if age_s > timeout_s:
+                inputs_level = DiagnosticStatus.WARN
+                topic = self.settings[f"{kind}_topic"]
+                problems.append(f"no {topic} " + ("received yet" if last is None else
+                                                  f"for {age_s:.1f} s"))
+                if kind not in self._stale_reported and last is not None:
+                    self._stale_reported.add(kind)
+                    self.get_logger().warning(f"{topic}: no message for {age_s:.1f} s")
+        statuses = [self._status(f"{name}: inputs", inputs_level,
+                                 "; ".join(problems) or "inputs arriving", values)]
+
+        out = self.last_output
+        ready = bool(out and out.ready)
+        level = DiagnosticStatus.OK if ready and self.phase == "tracking" else DiagnosticStatus.WARN
+        text = {"waiting": "waiting for a static start", "leveling": "leveling (hold still)",
+                "aligning": "aligning (move the pole: yaw from the initialisation motion)",
+                "tracking": "ready, tracking",
+                "coasting": "coasting: no RTS updates (inertial only)"}.get(self.phase,
+                                                                             self.phase)
+        align_values = [("phase", self.phase), ("ready", str(ready)),
+                        ("alignment_time_s", str(self.session.pipeline.alignment_time_s))]
+        if out is not None:
+            align_values += [("yaw_sd_deg", f"{math.degrees(out.yaw_sd_rad):.3f}"),
+                             ("tilt_deg", f"{math.degrees(out.tilt_rad):.2f}"),
+                             ("last_output_stamp_s", f"{out.t_s:.6f}")]
+        statuses.append(self._status(f"{name}: alignment", level, text, align_values))
+
+        statuses.append(self._status(
+            f"{name}: buffer", DiagnosticStatus.OK,
+            f"{self.session.buffered()} inputs in the reorder buffer",
+            [("buffered", str(self.session.buffered())),
+             ("reorder_buffer_s", str(self.config.reorder_buffer_s)),
+             ("outputs_published", str(self.published))]))
+
+        rejected = self.session.rejected()
+        counters = self.session.counters()
+        rej_level = DiagnosticStatus.WARN if counters.rejected_inputs or self.callback_errors \
+            else DiagnosticStatus.OK
+        rej_values = [(k, str(v)) for k, v in rejected.items()]
+        rej_values += [("rejected_inputs", str(counters.rejected_inputs)),
+                       ("rejected_observations", str(counters.rejected_observations)),
+                       ("callback_errors", str(self.callback_errors))]
+        summary = ", ".join(f"{k}: {v}" for k, v in rejected.items()) or "none"
+        statuses.append(self._status(f"{name}: rejected inputs", rej_level, summary, rej_values))
+        msg.status = statuses
+        self.diag_pub.publish(msg)
+
+    def _status(self, name: str, level: bytes, message: str,
+                values: list[tuple[str, str]]) -> DiagnosticStatus:
+        status = DiagnosticStatus()
+        status.level = level
+        status.name = name
+        status.message = message
+        status.hardware_id = "smart_pole"
+        status.values = [KeyValue(key=k, value=v) for k, v in values]
+        return status
+
+    def close(self) -> None:
+        """Log a summary at the end."""
+        rejected = self.session.rejected()
+        print(f"fusion_node: stopped after {self.session.received['imu']} IMU samples, "
+              f"{self.session.received['rts']} RTS observations, {self.published} outputs; "
+              f"rejected {rejected or 'none'}; callback errors {self.callback_errors}",
+              flush=True)
+
+
+def main(args: list[str] | None = None) -> int:
+    """Entry point of the ``fusion_node`` console script."""
+    return run_node(FusionNode, sys.argv if args is None else args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

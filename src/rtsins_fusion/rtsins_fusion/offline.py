@@ -1,0 +1,235 @@
+"""``smartpole-offline``: process a recorded bag through the fusion core, without DDS.
+
+Reads ``/imu/data`` and ``/rts/observation`` from a bag in its log-time order (the order a live
+replay publishes them), feeds them through the same :class:`FusionSession` as the fusion node,
+and writes the node's output messages to a new MCAP bag plus a CSV of the tip track. As fast as
+the CPU allows, with a progress bar. A replay of the same bag through the live graph gives the
+same tip (see tests/test_replay_vs_offline.py).
+
+Usage::
+
+    smartpole-offline BAG [-o OUT_DIR] [--params fusion.yaml] [--no-progress]
+
+Writes ``OUT_DIR/fusion_bag/`` (``/fusion/odometry``, ``/fusion/tip``, ``/fusion/tip_covariance``,
+``/fusion/status``) and ``OUT_DIR/fusion.csv`` (rts_enu, z up, like the topics). Exit code 0 when
+the bag was processed (bad inputs are counted and reported), 1 when it could not be read.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import math
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from rclpy.serialization import deserialize_message, serialize_message
+from rosbags.rosbag2 import Reader, StoragePlugin, Writer
+from sensor_msgs.msg import Imu
+from tqdm import tqdm
+
+from rtsins_fusion import fusion_parameters
+from rtsins_fusion.bagio.typestore import smartpole_typestore
+from rtsins_fusion.core.types import FusionOutput
+from rtsins_fusion.fusion_session import FusionSession
+from rtsins_fusion.graph_profile import resolve_file
+from rtsins_fusion.graph_topics import (
+    ODOMETRY_TOPIC,
+    STATUS_TOPIC,
+    TIP_COVARIANCE_TOPIC,
+    TIP_TOPIC,
+    TOPIC_TYPES,
+)
+from rtsins_fusion.nodes.conversions import s_to_ns
+from rtsins_fusion.nodes.output_messages import output_messages
+from rtsins_msgs.msg import RtsObservation
+
+DEFAULT_PARAMS = "pkg://rtsins_fusion/config/fusion.yaml"
+OUTPUT_TOPICS = (ODOMETRY_TOPIC, TIP_TOPIC, TIP_COVARIANCE_TOPIC, STATUS_TOPIC)
+CSV_COLUMNS = (
+    "t_s", "phase", "ready", "tip_x_m", "tip_y_m", "tip_z_m",
+    "tip_sd_x_m", "tip_sd_y_m", "tip_sd_z_m", "x_m", "y_m", "z_m",
+    "qx", "qy", "qz", "qw", "tilt_rad", "yaw_sd_rad", "update", "lom_rejected",
+    "observations_rejected",
+)
+
+
+class OfflineError(RuntimeError):
+    """A bag or parameter file that cannot be processed, with the reason."""
+
+
+@dataclass
+class OfflineResult:
+    """What one offline run did."""
+
+    outputs: int = 0
+    inputs: dict[str, int] = field(default_factory=dict)
+    rejected: dict[str, int] = field(default_factory=dict)
+    undecodable: int = 0
+    bag_duration_s: float = 0.0
+    wall_s: float = 0.0
+    warnings: list[str] = field(default_factory=list)
+    ready_at_s: float | None = None
+
+    @property
+    def realtime_factor(self) -> float:
+        """Bag duration over processing time."""
+        return self.bag_duration_s / self.wall_s if self.wall_s > 0 else math.inf
+
+
+def csv_row(out: FusionOutput) -> list[str]:
+    """One CSV row of an output, in rts_enu (z up); floats at full precision."""
+    flip = np.array([1.0, -1.0, -1.0])
+    tip = flip * np.asarray(out.tip_m)
+    sd = np.sqrt(np.abs(np.diag(np.asarray(out.tip_covariance_m2))))
+    pos = flip * np.asarray(out.position_m)
+    w, x, y, z = (float(v) for v in out.quaternion_wxyz)
+    rep = out.update
+    values: list[Any] = [
+        out.t_s, out.phase, int(out.ready), *tip, *sd, *pos, x, -y, -z, w,
+        out.tilt_rad, out.yaw_sd_rad, int(rep is not None),
+        int(bool(rep.lom_rejected)) if rep else 0,
+        int(np.sum(rep.rejected)) if rep else 0,
+    ]
+    return [repr(float(v)) if isinstance(v, float | np.floating) else str(v) for v in values]
+
+
+def process_bag(
+    bag: Path,
+    out_dir: Path,
+    params: dict[str, Any],
+    progress: bool = True,
+) -> OfflineResult:
+    """Run the fusion over ``bag``; write ``out_dir/fusion_bag`` and ``out_dir/fusion.csv``.
+
+    Parameters
+    ----------
+    bag : Path
+        Input bag directory (rosbag2, MCAP or sqlite3).
+    out_dir : Path
+        Output directory (created; ``fusion_bag`` inside must not exist).
+    params : dict
+        Fusion node parameters (as read by :func:`fusion_parameters.read_parameters_file`).
+    progress : bool
+        Show a tqdm progress bar on stderr.
+
+    Raises
+    ------
+    OfflineError
+        For a bag that cannot be opened or parameters the core refuses.
+    """
+    try:
+        config = fusion_parameters.fusion_config(params)
+    except ValueError as exc:
+        raise OfflineError(str(exc)) from exc
+    settings, _ = fusion_parameters.split(params)
+    session = FusionSession(config)
+    result = OfflineResult()
+    store = smartpole_typestore()
+    out_dir.mkdir(parents=True, exist_ok=True)
+    out_bag = out_dir / "fusion_bag"
+    if out_bag.exists():
+        raise OfflineError(f"{out_bag} exists already")
+    try:
+        reader = Reader(bag)
+        reader.open()
+    except Exception as exc:  # rosbags raises several types for missing or broken bags
+        raise OfflineError(f"cannot open bag {bag}: {exc}") from exc
+    handlers = {settings["imu_topic"]: (Imu, session.add_imu_msg),
+                settings["rts_topic"]: (RtsObservation, session.add_rts_msg)}
+    conns = [c for c in reader.connections if c.topic in handlers]
+    for topic in handlers:
+        found = [c for c in conns if c.topic == topic]
+        if not found:
+            result.warnings.append(f"the bag has no {topic}: the filter "
+                                   + ("cannot run" if "imu" in topic else "will not align"))
+        for c in found:
+            expected = TOPIC_TYPES.get(topic)
+            if expected and c.msgtype != expected:
+                result.warnings.append(f"{topic} has type {c.msgtype}, expected {expected}: "
+                                       "skipped")
+                conns.remove(c)
+    for text in result.warnings:
+        print(f"smartpole-offline: WARNING: {text}", file=sys.stderr, flush=True)
+    total = sum(c.msgcount for c in conns)
+    result.bag_duration_s = reader.duration * 1e-9 if reader.message_count else 0.0
+    started = time.perf_counter()
+    with Writer(out_bag, version=9, storage_plugin=StoragePlugin.MCAP) as writer, \
+            (out_dir / "fusion.csv").open("w", newline="") as fh:
+        out_conns = {t: writer.add_connection(t, TOPIC_TYPES[t], typestore=store)
+                     for t in OUTPUT_TOPICS}
+        table = csv.writer(fh)
+        table.writerow(CSV_COLUMNS)
+
+        def emit(outputs: list[FusionOutput]) -> None:
+            counters = session.counters()
+            for out in outputs:
+                for topic, msg in output_messages(out, settings, config.model,
+                                                  counters).items():
+                    writer.write(out_conns[topic], s_to_ns(out.t_s), serialize_message(msg))
+                table.writerow(csv_row(out))
+                if result.ready_at_s is None and out.ready:
+                    result.ready_at_s = out.t_s
+                result.outputs += 1
+
+        bar = tqdm(total=total, unit="msg", disable=not progress, file=sys.stderr,
+                   desc=f"fusion {bag.name}")
+        for conn, _t_ns, raw in reader.messages(connections=conns):
+            bar.update()
+            msg_type, add = handlers[conn.topic]
+            try:
+                msg = deserialize_message(bytes(raw), msg_type)
+            except Exception:  # a corrupt record: counted, the rest of the bag goes on
+                result.undecodable += 1
+                continue
+            emit(add(msg))
+        emit(session.flush())
+        bar.close()
+    reader.close()
+    result.wall_s = time.perf_counter() - started
+    result.inputs = dict(session.received)
+    result.rejected = session.rejected()
+    if result.undecodable:
+        result.rejected["undecodable"] = result.undecodable
+    return result
+
+
+def load_params(path: str | None) -> dict[str, Any]:
+    """Read the fusion node's parameter file (default: the package's config/fusion.yaml)."""
+    try:
+        return fusion_parameters.read_parameters_file(resolve_file(path or DEFAULT_PARAMS))
+    except ValueError as exc:
+        raise OfflineError(str(exc)) from exc
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of ``smartpole-offline``."""
+    parser = argparse.ArgumentParser(prog="smartpole-offline", description=__doc__.split("\n")[0])
+    parser.add_argument("bag", type=Path, help="input bag directory")
+    parser.add_argument("-o", "--out", type=Path, default=None,
+                        help="output directory (default: <bag>_fusion)")
+    parser.add_argument("--params", default=None,
+                        help="fusion parameters YAML (default: rtsins_fusion config/fusion.yaml)")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    args = parser.parse_args(argv)
+    out_dir = args.out or args.bag.with_name(args.bag.name + "_fusion")
+    try:
+        result = process_bag(args.bag, out_dir, load_params(args.params),
+                             progress=not args.no_progress)
+    except OfflineError as exc:
+        print(f"smartpole-offline: error: {exc}", file=sys.stderr)
+        return 1
+    ready = f"{result.ready_at_s:.3f} s" if result.ready_at_s is not None else "never"
+    print(f"smartpole-offline: {result.outputs} outputs from {result.inputs} in "
+          f"{result.wall_s:.2f} s ({result.realtime_factor:.1f}x real time); ready at {ready}; "
+          f"rejected {result.rejected or 'none'}")
+    print(f"smartpole-offline: wrote {out_dir / 'fusion_bag'} and {out_dir / 'fusion.csv'}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
