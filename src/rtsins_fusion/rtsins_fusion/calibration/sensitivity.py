@@ -15,6 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 from SALib.analyze import sobol as sobol_analyze
 from SALib.sample import sobol as sobol_sample
+from tqdm import tqdm
 
 from rtsins_fusion.calibration.accel_models import PARAM_NAMES, simulate_raw
 from rtsins_fusion.calibration.leveling import dcm_to_ref
@@ -154,7 +155,7 @@ def leveling_sensitivity(
 ) -> SobolResult:
     """Total effects of calibration parameters and raw forces on roll/pitch (C-eq 18, 20)."""
     st, conf, sig, ratio = [], [], [], []
-    for cls in classes:
+    for cls in tqdm(classes, desc="Sobol leveling", leave=False):
         c_bn = body_attitude(cls, yaw_rad, (0.0, 0.0))
         f_raw = simulate_raw(p9, (c_bn.T @ np.array([0.0, 0.0, -g_m_s2]))[None, :])[0]
         means = np.concatenate([p9, f_raw])
@@ -185,7 +186,7 @@ def pole_sensitivity(
     def fun(x: np.ndarray) -> np.ndarray:
         return pole_model(x, pole_length_m)
 
-    for cls in classes:
+    for cls in tqdm(classes, desc="Sobol pole", leave=False):
         c_bn = body_attitude(cls, yaw_rad, mounting_rad)
         f_raw = simulate_raw(p9, (c_bn.T @ np.array([0.0, 0.0, -g_m_s2]))[None, :])[0]
         # the IMU's own yaw so that leveling + mounting reproduce the class's pole attitude

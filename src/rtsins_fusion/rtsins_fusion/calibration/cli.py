@@ -1,0 +1,307 @@
+"""``smartpole-calibrate``: calibrate your own pole from recordings.
+
+Subcommands: ``accel`` (triad I0/I1/I2 from a static-pose recording), ``mounting`` (IMU on the
+pole from a bag with /imu/data and /rts/observation over a known point), ``noise`` (Allan
+deviation of a static recording), ``design`` (Algorithm A1: which poses to add),
+``sensitivity`` (Sobol total effects), ``simulate`` (write a demo calibration bag).
+Every subcommand writes a YAML result and a plot; errors are reported, exit code 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from rtsins_fusion.calibration import accel_models as am
+from rtsins_fusion.calibration import calibration_files as cf
+from rtsins_fusion.calibration import plots
+from rtsins_fusion.calibration import position_schemes as ps
+
+GON = np.pi / 200.0
+MGON = GON / 1000.0
+
+
+def _print_cal(cal: am.AccelCalibration) -> None:
+    scale = {"b": (1e3, "mm/s^2"), "s": (1e6, "ppm"), "a": (1 / MGON, "mgon")}
+    t = cal.test
+    print(f"model {cal.model}: {len(cal.pose_names)} poses, global test T = {t.statistic:.3f} "
+          f"{'<=' if t.accepted else '>'} {t.threshold:.3f} (r = {t.redundancy}, alpha = "
+          f"{t.alpha}) -> {'accepted' if t.accepted else 'REJECTED'}")
+    for name, v, s in zip(cal.names, cal.params, cal.sigmas, strict=False):
+        k, unit = scale[name[0]]
+        print(f"  {name:9s} {v * k:12.2f} ± {s * k:8.2f} {unit}")
+
+
+def cmd_accel(args: argparse.Namespace) -> int:
+    """Detect static poses, calibrate, write YAML and plot."""
+    from rtsins_fusion.calibration.recordings import read_recording
+    from rtsins_fusion.calibration.static_detection import detect_static_windows
+
+    rec = read_recording(Path(args.recording), args.topic)
+    rep = detect_static_windows(
+        rec.t_s, rec.accel_m_s2, rec.gyro_rad_s, min_duration_s=args.min_duration,
+        accel_std_threshold_m_s2=None if args.threshold_mm_s2 is None
+        else args.threshold_mm_s2 * 1e-3)
+    print(rep.summary())
+    for r in rep.rejections:
+        print(f"  rejected {r.t_start_s:.2f}-{r.t_end_s:.2f} s ({r.n_samples} samples): "
+              f"{r.reason}: {r.detail}")
+    models = ["I0", "I1", "I2"] if args.model == "all" else [args.model]
+    cals = {m: am.calibrate_triad(rep.poses, m, args.g, args.alpha) for m in models}
+    for cal in cals.values():
+        _print_cal(cal)
+    out = Path(args.out)
+    chosen = cals[models[-1]]
+    source = f"{rec.source}; {len(rep.poses)} static windows"
+    cf.write_accel_calibration(out, chosen, source)
+    plots.plot_accel(cals, out.with_suffix(".png"))
+    print(f"wrote {out} ({chosen.model}) and {out.with_suffix('.png')}")
+    if not chosen.test.accepted:
+        print("warning: the global test rejects the model; check the poses or use I2")
+    return 0
+
+
+def _rts_positions(bag: Path) -> tuple[np.ndarray, np.ndarray]:
+    """Prism positions (t, (x, y, z) l-frame, z down) from /rts/observation."""
+    from rosbags.rosbag2 import Reader
+
+    from rtsins_fusion.bagio.typestore import smartpole_typestore
+
+    store = smartpole_typestore()
+    tt, xyz = [], []
+    with Reader(bag) as reader:
+        conns = [c for c in reader.connections if c.topic == "/rts/observation"]
+        if not conns:
+            raise am.CalibrationInputError(f"{bag}: no /rts/observation topic")
+        for conn, _, raw in reader.messages(connections=conns):
+            m = store.deserialize_cdr(raw, conn.msgtype)
+            if not m.distance_valid:
+                continue
+            d, z, hz = m.slope_distance_m, m.zenith_rad, m.hz_rad
+            tt.append(m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec)
+            xyz.append((d * np.sin(z) * np.cos(hz), d * np.sin(z) * np.sin(hz), -d * np.cos(z)))
+    if not tt:
+        raise am.CalibrationInputError(f"{bag}: no valid RTS observations")
+    return np.array(tt), np.array(xyz)
+
+
+def cmd_mounting(args: argparse.Namespace) -> int:
+    """Mounting from a tilted-pole bag (C-eq 16)."""
+    from rtsins_fusion.calibration.leveling import FLU_FRD
+    from rtsins_fusion.calibration.mounting import estimate_mounting
+    from rtsins_fusion.calibration.recordings import read_imu_bag
+    from rtsins_fusion.calibration.static_detection import detect_static_windows
+
+    calib = cf.read_accel_calibration(Path(args.calibration))
+    rec = read_imu_bag(Path(args.bag))
+    t_rts, p_rts = _rts_positions(Path(args.bag))
+    rep = detect_static_windows(rec.t_s, rec.accel_m_s2, rec.gyro_rad_s,
+                                min_duration_s=args.min_duration)
+    print(rep.summary())
+    prism, f_b, cov_f, used = [], [], [], 0
+    m = FLU_FRD @ calib["M"]
+    for pose in rep.poses:
+        sel = (t_rts >= pose.t_start_s) & (t_rts <= pose.t_end_s)
+        if np.sum(sel) < 3:
+            print(f"  window {pose.name}: {int(np.sum(sel))} RTS observations, skipped")
+            continue
+        prism.append(p_rts[sel, :2].mean(axis=0))
+        f_b.append(m @ (pose.mean_m_s2 - calib["bias"]))  # calibrated, FLU -> FRD
+        cov_f.append(m @ pose.cov_mean_m2_s4 @ m.T)
+        used += 1
+    res = estimate_mounting(np.array(prism).reshape(-1, 2), np.array(args.ground), np.array(f_b),
+                            np.array(cov_f), args.pole_length, args.sigma_prism_mm * 1e-3,
+                            args.sigma_ground_mm * 1e-3, args.alpha)
+    g = res.mounting_rad / GON
+    s = res.sigmas_rad / GON
+    print(f"mounting from {used} positions: phi_pb = {g[0]:.4f} ± {s[0]:.4f} gon, theta_pb = "
+          f"{g[1]:.4f} ± {s[1]:.4f} gon; T = {res.test.statistic:.3f} (threshold "
+          f"{res.test.threshold:.3f}) {'accepted' if res.test.accepted else 'REJECTED'}")
+    out = Path(args.out)
+    cf.write_mounting(out, res.mounting_rad, res.cov_rad2, res.test.to_dict(), args.pole_length,
+                      calib["model"], f"{rec.source}; {args.calibration}")
+    plots.plot_mounting(res, out.with_suffix(".png"))
+    print(f"wrote {out} and {out.with_suffix('.png')}")
+    return 0
+
+
+def cmd_noise(args: argparse.Namespace) -> int:
+    """Allan deviation of a static recording -> fusion noise file."""
+    from rtsins_fusion.calibration.allan_noise import imu_noise
+    from rtsins_fusion.calibration.recordings import read_recording
+
+    rec = read_recording(Path(args.recording), args.topic)
+    vals, det = imu_noise(rec.t_s, rec.accel_m_s2, rec.gyro_rad_s, args.min_duration)
+    for k, v in vals.items():
+        print(f"  {k:40s} {v:.4g}")
+    if not det["minimum_reached"]:
+        print("warning: the ADEV minimum is not reached; bias instability is an upper bound "
+              "(record longer, >= 3 h)")
+    out = Path(args.out)
+    cf.write_noise(out, vals, rec.source, {"rate_hz": det["rate_hz"],
+                                            "duration_s": det["duration_s"],
+                                            "minimum_reached": det["minimum_reached"]})
+    plots.plot_allan(det["curves"], out.with_suffix(".png"))
+    print(f"wrote {out} and {out.with_suffix('.png')}")
+    return 0
+
+
+def _params_from(args: argparse.Namespace) -> np.ndarray:
+    if args.calibration:
+        d = cf.read_accel_calibration(Path(args.calibration))
+        p = np.zeros(9)
+        for i, (name, unit) in enumerate(zip(am.PARAM_NAMES, cf._UNITS, strict=True)):
+            p[i] = d["parameters"].get(name + unit, 0.0)
+        return p
+    from rtsins_fusion.calibration.simulation import PAPER_I2_24
+
+    return PAPER_I2_24.copy()
+
+
+def cmd_design(args: argparse.Namespace) -> int:
+    """Algorithm A1 from a scheme and a candidate set."""
+    from rtsins_fusion.calibration.pose_design import adjustment_sensitivity
+
+    p9 = _params_from(args)
+    sigma_ll = np.eye(3) * (args.sigma_sample_mm_s2 * 1e-3) ** 2 / args.samples
+    res = adjustment_sensitivity(ps.scheme(args.scheme), ps.scheme(args.candidates), p9,
+                                 sigma_ll, targets=args.targets.split(","), max_added=args.add,
+                                 min_score=args.min_improvement)
+    print("expected sigmas before: " + ", ".join(
+        f"{k} {v / MGON:.1f} mgon" for k, v in res.sigmas_before.items()))
+    for s in res.steps:
+        print(f"  add {s.added}: improvement {100 * s.score:.1f} % -> " + ", ".join(
+            f"{k} {v / MGON:.1f} mgon" for k, v in s.sigmas_after.items()))
+    print(f"stop: {res.stop_reason}")
+    out = Path(args.out)
+    cf.write_yaml(out, {"type": "smartpole/pose_design", "base": res.base,
+                        "added": [s.added for s in res.steps],
+                        "up_vectors": {n: ps.scheme(args.candidates)[n].tolist()
+                                       for n in {s.added for s in res.steps}},
+                        "sigmas_before": res.sigmas_before,
+                        "sigmas_after": res.steps[-1].sigmas_after if res.steps else {},
+                        "date": cf.now_iso()})
+    plots.plot_design(res, out.with_suffix(".png"))
+    print(f"wrote {out} and {out.with_suffix('.png')}")
+    return 0
+
+
+def cmd_sensitivity(args: argparse.Namespace) -> int:
+    """Sobol total effects for leveling and the pole."""
+    from rtsins_fusion.calibration import simulation as sim
+    from rtsins_fusion.calibration.sensitivity import leveling_sensitivity, pole_sensitivity
+
+    p9 = _params_from(args)
+    if args.calibration:
+        d = cf.read_accel_calibration(Path(args.calibration))
+        sig = np.zeros(9)
+        sig[: len(d["sigmas"])] = list(d["sigmas"].values())
+        sig[sig == 0] = 1e-12  # parameters the model does not estimate: fixed
+    else:
+        sig = sim.PAPER_I2_24_SIGMA.copy()
+    sig_f = args.sigma_sample_mm_s2 * 1e-3 / np.sqrt(args.samples)
+    lev = leveling_sensitivity(p9, sig, sig_f, args.g, n_base=args.n)
+    pole = pole_sensitivity(p9, sig, sig_f, args.g, sim.PAPER_MOUNTING_M2_RAD,
+                            sim.PAPER_MOUNTING_M2_SIGMA_RAD, args.sigma_yaw_gon * GON,
+                            args.pole_length, n_base=args.n)
+    for res in (lev, pole):
+        print("class output " + " ".join(f"{n:>8s}" for n in res.inputs))
+        for c, cname in enumerate(res.classes):
+            for j, o in enumerate(res.outputs):
+                print(f"{cname:5s} {o:6s} " + " ".join(f"{100 * v:8.1f}" for v in res.st[c, j]))
+    out = Path(args.out)
+    cf.write_yaml(out, {"type": "smartpole/sensitivity", "note": "S_T, inputs independent",
+                        "leveling": lev.to_dict(), "pole": pole.to_dict(), "date": cf.now_iso()})
+    plots.plot_sobol(lev, out.with_name(out.stem + "_leveling.png"), "S_T leveling")
+    plots.plot_sobol(pole, out.with_name(out.stem + "_pole.png"), "S_T pole")
+    print(f"wrote {out} and plots")
+    return 0
+
+
+def cmd_simulate(args: argparse.Namespace) -> int:
+    """Write a simulated calibration bag (24 or 48 poses) to try the tools."""
+    from rtsins_fusion.calibration import simulation as sim
+
+    rng = np.random.default_rng(args.seed)
+    ups = list(ps.scheme(args.scheme).values())
+    t, a, w = sim.simulate_recording(sim.PAPER_I2_24, ups, rng)
+    sim.write_imu_bag(Path(args.out), t, a, w)
+    print(f"wrote {args.out}: {len(ups)} poses, {len(t)} samples (truth: C-Tables 2-4, I2)")
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """Argument parser with the subcommands."""
+    p = argparse.ArgumentParser(prog="smartpole-calibrate", description=__doc__,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    sub = p.add_subparsers(dest="cmd", required=True)
+    a = sub.add_parser("accel", help="accelerometer triad calibration from static poses")
+    a.add_argument("recording", help="bag directory (/imu/data) or raw .csv capture")
+    a.add_argument("--model", choices=["I0", "I1", "I2", "all"], default="I2")
+    a.add_argument("--g", type=float, default=am.G_VIENNA_M_S2, help="local gravity [m/s^2]")
+    a.add_argument("--alpha", type=float, default=0.05)
+    a.add_argument("--topic", default="/imu/data")
+    a.add_argument("--min-duration", type=float, default=3.0, help="min static window [s]")
+    a.add_argument("--threshold-mm-s2", type=float, default=None)
+    a.add_argument("--out", default="accel_calibration.yaml")
+    a.set_defaults(func=cmd_accel)
+    m = sub.add_parser("mounting", help="IMU-to-pole mounting over a known ground point")
+    m.add_argument("bag", help="bag with /imu/data and /rts/observation")
+    m.add_argument("--calibration", required=True, help="accelerometer calibration YAML")
+    m.add_argument("--ground", type=float, nargs=2, required=True, metavar=("X_M", "Y_M"),
+                   help="ground point in the l-frame (x to Hz zero, y right) [m]")
+    m.add_argument("--pole-length", type=float, required=True, help="prism to tip [m]")
+    m.add_argument("--sigma-prism-mm", type=float, default=1.5)
+    m.add_argument("--sigma-ground-mm", type=float, default=1.0)
+    m.add_argument("--min-duration", type=float, default=3.0)
+    m.add_argument("--alpha", type=float, default=0.05)
+    m.add_argument("--out", default="mounting.yaml")
+    m.set_defaults(func=cmd_mounting)
+    n = sub.add_parser("noise", help="IMU noise by Allan deviation of a static recording")
+    n.add_argument("recording")
+    n.add_argument("--topic", default="/imu/data")
+    n.add_argument("--min-duration", type=float, default=600.0)
+    n.add_argument("--out", default="imu_noise.yaml")
+    n.set_defaults(func=cmd_noise)
+    for name, fn in (("design", cmd_design), ("sensitivity", cmd_sensitivity)):
+        d = sub.add_parser(name, help="pose design (Algorithm A1)" if name == "design"
+                           else "Sobol total effects (C-eq 17-20)")
+        d.add_argument("--calibration", help="accelerometer calibration YAML (default: paper)")
+        d.add_argument("--sigma-sample-mm-s2", type=float, default=30.0)
+        d.add_argument("--samples", type=int, default=250 if name == "design" else 50)
+        d.add_argument("--out", default=f"{name}.yaml")
+        d.set_defaults(func=fn)
+        if name == "design":
+            d.add_argument("--scheme", default="24", choices=ps.SCHEME_NAMES)
+            d.add_argument("--candidates", default="48", choices=ps.SCHEME_NAMES)
+            d.add_argument("--targets", default="alpha_zx,alpha_zy")
+            d.add_argument("--add", type=int, default=8)
+            d.add_argument("--min-improvement", type=float, default=0.0)
+        else:
+            d.add_argument("--n", type=int, default=1024, help="Sobol base sample (power of 2)")
+            d.add_argument("--g", type=float, default=am.G_VIENNA_M_S2)
+            d.add_argument("--pole-length", type=float, default=1.40)
+            d.add_argument("--sigma-yaw-gon", type=float, default=0.4)
+    s = sub.add_parser("simulate", help="write a simulated calibration bag")
+    s.add_argument("out")
+    s.add_argument("--scheme", default="24", choices=ps.SCHEME_NAMES)
+    s.add_argument("--seed", type=int, default=1)
+    s.set_defaults(func=cmd_simulate)
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of ``smartpole-calibrate``."""
+    args = build_parser().parse_args(argv)
+    try:
+        return int(args.func(args))
+    except (am.CalibrationInputError, cf.CalibrationFileError, ValueError) as exc:
+        print(f"smartpole-calibrate {args.cmd}: error: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
