@@ -165,6 +165,7 @@ class MtiEmulator:
         self.baudrate = args.baud
         self.pending_baudrate = args.baud
         self.jitter_s = args.jitter_ms * 1e-3
+        self.spin_s = args.spin_us * 1e-6
         self.drift = args.drift_ppm * 1e-6
         self.outputs: list[tuple[int, int | None]] = [
             (x, args.rate if r == 0 else r) for x, r in DEFAULT_OUTPUTS]
@@ -472,8 +473,10 @@ class MtiEmulator:
         return {"ok": True}
 
     def drop_port(self, seconds: float) -> None:
+        """Pull the cable for ``seconds``; the link disappears meanwhile."""
         self.counters.drop_port += 1
         self.close_port()
+        self.link.unlink(missing_ok=True)
         self.port_back_s = time.time() + seconds
 
     # ---- main loop -------------------------------------------------------------------------
@@ -496,7 +499,10 @@ class MtiEmulator:
             if self.port_back_s is not None:
                 due.append(self.port_back_s)
             fds = ([self.master] if self.master >= 0 else []) + ([stdin_fd] if stdin_open else [])
-            ready, _, _ = select.select(fds, [], [], max(0.0, min(due) - now))
+            wait_s = min(due) - now
+            # the last stretch is polled: a sleeping wake-up would add the host's timer
+            # latency (0.1-0.3 ms) to the line delay of every frame
+            ready, _, _ = select.select(fds, [], [], max(0.0, wait_s - self.spin_s))
             if self.master in ready:
                 try:
                     chunk = os.read(self.master, 4096)
@@ -549,6 +555,8 @@ def build_arg_parser() -> argparse.ArgumentParser:
                     help="SampleTimeFine of trajectory time 0 (set near 2^32 to test the wrap)")
     ap.add_argument("--jitter-ms", type=float, default=0.0, help="line delay, uniform 0..J")
     ap.add_argument("--drift-ppm", type=float, default=0.0, help="device clock error")
+    ap.add_argument("--spin-us", type=float, default=300.0,
+                    help="poll instead of sleeping this long before each write (precise timing)")
     ap.add_argument("--truth-log", type=Path, help="CSV of true sample times")
     ap.add_argument("--garbage-bytes", type=int, default=32)
     for name in ("garbage", "bad-checksum", "truncate", "extended", "drop"):
