@@ -121,7 +121,7 @@ def valid_frames_inside(stream: bytes, start: int, end: int) -> bool:
 def test_parser_never_raises_on_random_bytes(data: bytes, cuts: list[int]) -> None:
     parser = FrameParser()
     pos = 0
-    for n in cuts + [len(data)]:
+    for n in [*cuts, len(data)]:
         for frame in parser.feed(data[pos:pos + n]):
             assert isinstance(frame, Frame)
         pos += n
