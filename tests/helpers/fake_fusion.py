@@ -1,0 +1,146 @@
+"""A stand-in for the fusion node's outputs in the test process, over real rclpy and DDS.
+
+Publishes ``/fusion/tip_covariance``, ``/fusion/status`` and ``/fusion/odometry`` at a fixed
+rate from a tip trajectory that the test sets, and collects what the measurement graph
+publishes. Spins in a background thread, so a test can wait and call services meanwhile.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+import time
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import PoseWithCovarianceStamped
+from nav_msgs.msg import Odometry, Path
+from rclpy.executors import MultiThreadedExecutor
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+
+from rtsins_msgs.msg import ButtonEvent, FilterStatus, MeasuredPoint
+
+TIP_COV_M2 = np.diag([4e-6, 4e-6, 1.6e-5])
+TILT_RAD = 0.05
+RELIABLE = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
+LATCHED = QoSProfile(
+    depth=100, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL
+)
+
+
+class FakeFusion:
+    """Publish synthetic fusion outputs and record the measurement graph's outputs."""
+
+    def __init__(self, rate_hz: float = 20.0) -> None:
+        self.node = rclpy.create_node("fake_fusion")
+        self.tip_of_t: Callable[[float], np.ndarray] = lambda _t: np.zeros(3)
+        self.ready = True
+        self.publishing = True
+        self.points: list[MeasuredPoint] = []
+        self.paths: list[Path] = []
+        # latest /diagnostics of each status name: (message, key -> value)
+        self.diagnostics: dict[str, tuple[str, dict[str, str]]] = {}
+        self._lock = threading.Lock()
+        self._rng = np.random.default_rng(3)
+        n = self.node
+        self.tip_pub = n.create_publisher(PoseWithCovarianceStamped, "/fusion/tip_covariance", 50)
+        self.status_pub = n.create_publisher(FilterStatus, "/fusion/status", 10)
+        self.odom_pub = n.create_publisher(Odometry, "/fusion/odometry", 10)
+        self.button_pub = n.create_publisher(ButtonEvent, "/pole/button", RELIABLE)
+        n.create_subscription(MeasuredPoint, "/measurement/point", self._on_point, LATCHED)
+        n.create_subscription(Path, "/measurement/path", self._on_path, LATCHED)
+        n.create_subscription(DiagnosticArray, "/diagnostics", self._on_diagnostics, 10)
+        n.create_timer(1.0 / rate_hz, self._publish)
+        self.executor = MultiThreadedExecutor(num_threads=2)
+        self.executor.add_node(n)
+        self._thread = threading.Thread(target=self.executor.spin, daemon=True)
+        self._thread.start()
+
+    def _on_point(self, msg: MeasuredPoint) -> None:
+        with self._lock:
+            self.points.append(msg)
+
+    def _on_path(self, msg: Path) -> None:
+        with self._lock:
+            self.paths.append(msg)
+
+    def _on_diagnostics(self, msg: DiagnosticArray) -> None:
+        with self._lock:
+            for status in msg.status:
+                values = {kv.key: kv.value for kv in status.values}
+                self.diagnostics[status.name] = (status.message, values)
+
+    def diagnostic(self, name: str) -> tuple[str, dict[str, str]]:
+        """Return the latest (message, values) of a diagnostic status ("", {} if none)."""
+        return self.diagnostics.get(name, ("", {}))
+
+    def _publish(self) -> None:
+        if not self.publishing:
+            return
+        now = self.node.get_clock().now()
+        t_s = now.nanoseconds * 1e-9
+        status = FilterStatus()
+        status.header.stamp = now.to_msg()
+        status.header.frame_id = "rts_enu"
+        status.ready = self.ready
+        status.phase = "tracking" if self.ready else "aligning"
+        self.status_pub.publish(status)
+        odom = Odometry()
+        odom.header = status.header
+        odom.child_frame_id = "base_link"
+        odom.pose.pose.orientation.x = math.sin(TILT_RAD / 2)
+        odom.pose.pose.orientation.w = math.cos(TILT_RAD / 2)
+        self.odom_pub.publish(odom)
+        tip = PoseWithCovarianceStamped()
+        tip.header = status.header
+        # a little noise, well inside the stillness radius
+        x, y, z = self.tip_of_t(t_s) + self._rng.normal(0.0, 0.0005, 3)
+        tip.pose.pose.position.x, tip.pose.pose.position.y, tip.pose.pose.position.z = x, y, z
+        tip.pose.pose.orientation.w = 1.0
+        cov = np.zeros((6, 6))
+        cov[:3, :3] = TIP_COV_M2
+        cov[3:, 3:] = np.eye(3) * 1e-4
+        tip.pose.covariance = cov.ravel().tolist()
+        self.tip_pub.publish(tip)
+
+    def press(self, kind: int) -> None:
+        """Publish a button event as the button node would."""
+        msg = ButtonEvent()
+        msg.header.stamp = self.node.get_clock().now().to_msg()
+        msg.kind = kind
+        msg.duration_s = 0.2 if kind == ButtonEvent.SHORT_PRESS else 1.5
+        self.button_pub.publish(msg)
+
+    def call(self, srv_type: Any, name: str, request: Any, timeout_s: float = 60.0) -> Any:
+        """Call a service and wait for its response (None on timeout)."""
+        client = self.node.create_client(srv_type, name)
+        try:
+            if not client.wait_for_service(timeout_sec=timeout_s):
+                return None
+            future = client.call_async(request)
+            deadline = time.monotonic() + timeout_s
+            while not future.done() and time.monotonic() < deadline:
+                time.sleep(0.02)
+            return future.result() if future.done() else None
+        finally:
+            self.node.destroy_client(client)
+
+    def wait_for(self, condition: Callable[[], bool], timeout_s: float = 60.0) -> bool:
+        """Wait until condition() holds; return whether it did."""
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            with self._lock:
+                if condition():
+                    return True
+            time.sleep(0.02)
+        with self._lock:
+            return condition()
+
+    def close(self) -> None:
+        """Stop spinning and destroy the node."""
+        self.executor.shutdown()
+        self._thread.join(timeout=10)
+        self.node.destroy_node()

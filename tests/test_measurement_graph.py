@@ -1,0 +1,246 @@
+"""Measurement node in its own process over real DDS: points, refusals, kill -9, paths.
+
+The test process plays the fusion node (synthetic ``/fusion/tip_covariance`` and
+``/fusion/status``, see helpers/fake_fusion.py); the measurement node and, for the path, the
+button node (sim backend, the stand-in for the GPIO line) run as real processes.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from collections.abc import Iterator
+from pathlib import Path
+
+import numpy as np
+import pytest
+import rclpy
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from std_msgs.msg import Bool
+
+sys.path.insert(0, str(Path(__file__).parent / "helpers"))
+from fake_fusion import TILT_RAD, TIP_COV_M2, FakeFusion  # noqa: E402
+
+from rtsins_msgs.msg import ButtonEvent, MeasuredPoint  # noqa: E402
+from rtsins_msgs.srv import MeasurePoint, SetPath  # noqa: E402
+
+TIP_M = np.array([21.345, -3.21, 1.234])
+FAST = [
+    "-p", "static.window_s:=0.5", "-p", "static.settle_s:=0.1", "-p", "static.timeout_s:=4.0",
+    "-p", "path.min_interval_s:=0.1", "-p", "path.publish_period_s:=0.2",
+]
+
+
+@pytest.fixture(scope="module")
+def fusion() -> Iterator[FakeFusion]:
+    rclpy.init()
+    fake = FakeFusion()
+    yield fake
+    fake.close()
+    rclpy.shutdown()
+
+
+@pytest.fixture
+def fresh(fusion: FakeFusion) -> FakeFusion:
+    """The fake fusion reset to a ready filter with a still tip, outputs cleared."""
+    fusion.tip_of_t = lambda _t: TIP_M
+    fusion.ready = True
+    fusion.publishing = True
+    with fusion._lock:
+        fusion.points.clear()
+        fusion.paths.clear()
+        fusion.diagnostics.clear()
+    return fusion
+
+
+def start(module: str, log_file: Path, *args: str) -> subprocess.Popen:
+    """Start a node module as its own process, output to a file."""
+    with log_file.open("ab") as out:
+        return subprocess.Popen(
+            [sys.executable, "-m", module, "--ros-args", *args],
+            stdout=out, stderr=subprocess.STDOUT,
+        )
+
+
+def start_measurement(log_dir: Path, tmp_path: Path) -> subprocess.Popen:
+    return start(
+        "rtsins_fusion.nodes.measurement_node", tmp_path / "measurement_node.out",
+        "-p", f"log_directory:={log_dir}", *FAST,
+    )
+
+
+DIAG = "measurement_node: log"
+
+
+def wait_node_up(fusion: FakeFusion, next_id: int, tmp_path: Path) -> None:
+    """Wait until this very node (its next point id) is heard: a killed one is not."""
+    assert fusion.wait_for(
+        lambda: fusion.diagnostic(DIAG)[1].get("next point id") == str(next_id)
+    ), node_output(tmp_path)
+
+
+def stop(proc: subprocess.Popen) -> None:
+    if proc.poll() is None:
+        proc.send_signal(signal.SIGINT)
+        try:
+            proc.wait(timeout=20)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+
+
+def csv_rows(log_dir: Path) -> list[dict[str, str]]:
+    with (log_dir / "points.csv").open(newline="") as f:
+        return list(csv.DictReader(f))
+
+
+def geojson_features(log_dir: Path) -> list[dict]:
+    return [json.loads(line) for line in (log_dir / "points.geojsonl").read_text().splitlines()]
+
+
+def node_output(tmp_path: Path) -> str:
+    return "\n".join(p.read_text(errors="replace") for p in sorted(tmp_path.glob("*.out")))
+
+
+def test_point_is_on_disk_when_announced_and_survives_kill_9(
+    fresh: FakeFusion, tmp_path: Path
+) -> None:
+    log_dir = tmp_path / "job"
+    node = start_measurement(log_dir, tmp_path)
+    try:
+        wait_node_up(fresh, 1, tmp_path)
+        assert fresh.wait_for(lambda: fresh.button_pub.get_subscription_count() > 0)
+        fresh.press(ButtonEvent.SHORT_PRESS)
+        assert fresh.wait_for(lambda: len(fresh.points) == 1), node_output(tmp_path)
+        # announced: kill -9 at once, no chance to flush anything more
+        os.kill(node.pid, signal.SIGKILL)
+        assert node.wait(timeout=20) == -signal.SIGKILL
+    finally:
+        stop(node)
+    point = fresh.points[0]
+    assert point.id == 1
+    assert point.mode == MeasuredPoint.MODE_STATIC
+    assert point.header.frame_id == "rts_enu"
+    np.testing.assert_allclose(
+        [point.position.x, point.position.y, point.position.z], TIP_M, atol=1e-3
+    )
+    assert point.sample_count >= 5
+    cov = np.array(point.covariance).reshape(3, 3)
+    # the mean of correlated epochs keeps the epochs' covariance (not divided by N)
+    np.testing.assert_allclose(np.diag(cov), np.diag(TIP_COV_M2), rtol=0.2)
+    assert point.tilt_rad == pytest.approx(TILT_RAD, abs=1e-6)
+    rows = csv_rows(log_dir)
+    assert [int(r["id"]) for r in rows] == [1]
+    assert float(rows[0]["x_m"]) == point.position.x
+    assert float(rows[0]["z_m"]) == point.position.z
+    assert [f["id"] for f in geojson_features(log_dir)] == [1]
+
+    # restart on the same log: numbering continues, the service reports the point
+    fresh.diagnostics.clear()
+    node = start_measurement(log_dir, tmp_path)
+    try:
+        wait_node_up(fresh, 2, tmp_path)
+        response = fresh.call(
+            MeasurePoint, "/measurement/measure_point", MeasurePoint.Request(label="P2 kerb")
+        )
+        assert response is not None, node_output(tmp_path)
+        assert response.success, response.message
+        assert response.point.id == 2
+        assert response.point.label == "P2 kerb"
+    finally:
+        stop(node)
+    rows = csv_rows(log_dir)
+    assert [(int(r["id"]), r["label"]) for r in rows] == [(1, ""), (2, "P2 kerb")]
+    assert [f["id"] for f in geojson_features(log_dir)] == [1, 2]
+
+
+def test_refuses_when_not_ready_or_not_still(fresh: FakeFusion, tmp_path: Path) -> None:
+    log_dir = tmp_path / "job"
+    node = start_measurement(log_dir, tmp_path)
+    try:
+        wait_node_up(fresh, 1, tmp_path)
+        fresh.ready = False
+        # the node goes by the latest status: wait until it has seen the filter not ready
+        assert fresh.wait_for(lambda: "not ready" in fresh.diagnostic(DIAG)[0])
+        response = fresh.call(MeasurePoint, "/measurement/measure_point", MeasurePoint.Request())
+        assert response is not None, node_output(tmp_path)
+        assert not response.success
+        assert "not ready" in response.message
+        path_response = fresh.call(SetPath, "/measurement/set_path", SetPath.Request(active=True))
+        assert not path_response.success and "not ready" in path_response.message
+
+        fresh.tip_of_t = lambda t: TIP_M + np.array([0.3 * np.sin(2.0 * t), 0.0, 0.0])
+        fresh.ready = True
+        assert fresh.wait_for(lambda: fresh.diagnostic(DIAG)[0] == "ready")
+        response = fresh.call(MeasurePoint, "/measurement/measure_point", MeasurePoint.Request())
+        assert response is not None
+        assert not response.success
+        assert "not still" in response.message
+    finally:
+        stop(node)
+    assert csv_rows(log_dir) == []
+    assert fresh.points == []
+
+
+def test_path_by_long_presses_on_the_button_line(fresh: FakeFusion, tmp_path: Path) -> None:
+    log_dir = tmp_path / "job"
+    node = start_measurement(log_dir, tmp_path)
+    button = start(
+        "rtsins_fusion.nodes.button_node", tmp_path / "button_node.out",
+        "-p", "backend:=sim", "-p", "long_press_s:=0.5",
+    )
+    qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+    level = fresh.node.create_publisher(Bool, "/button_node/sim_level", qos)
+
+    def hold(duration_s: float) -> None:
+        level.publish(Bool(data=True))
+        time.sleep(duration_s)
+        level.publish(Bool(data=False))
+
+    t_walk0 = [0.0]
+    speed_m_s = np.array([0.4, 0.2, 0.0])
+
+    def walk(t_s: float) -> np.ndarray:
+        return TIP_M + speed_m_s * max(t_s - t_walk0[0], 0.0)
+
+    try:
+        wait_node_up(fresh, 1, tmp_path)
+        assert fresh.wait_for(lambda: level.get_subscription_count() > 0), node_output(tmp_path)
+        t_walk0[0] = time.time() + 1e9  # still until the path runs
+        fresh.tip_of_t = walk
+        hold(1.2)
+        assert fresh.wait_for(lambda: len(fresh.paths) >= 1), node_output(tmp_path)
+        t_walk0[0] = time.time()
+        assert fresh.wait_for(lambda: len(fresh.points) >= 15), node_output(tmp_path)
+        hold(1.2)
+        # the final path is published on stop; the points stop coming
+        assert fresh.wait_for(
+            lambda: "stopped" in node_output(tmp_path), timeout_s=30
+        ), node_output(tmp_path)
+        time.sleep(0.5)
+    finally:
+        stop(button)
+        stop(node)
+        fresh.node.destroy_publisher(level)
+    rows = csv_rows(log_dir)
+    path = fresh.paths[-1]
+    assert len(rows) >= 15
+    assert {r["mode"] for r in rows} == {"kinematic"}
+    assert {r["path_id"] for r in rows} == {"1"}
+    assert [int(r["id"]) for r in rows] == list(range(1, len(rows) + 1))
+    # the published path is exactly the logged points
+    assert len(path.poses) == len(rows)
+    xs = np.array([p.pose.position.x for p in path.poses])
+    np.testing.assert_allclose(xs, [float(r["x_m"]) for r in rows])
+    assert path.header.frame_id == "rts_enu"
+    # the tip walked along +x/+y at 2:1, and the recorded points follow it
+    xy = np.array([[float(r["x_m"]) - TIP_M[0], float(r["y_m"]) - TIP_M[1]] for r in rows])
+    assert xy[-1, 0] - xy[0, 0] > 0.3
+    np.testing.assert_allclose(xy[:, 1], 0.5 * xy[:, 0], atol=0.005)
+    assert len(fresh.points) == len(rows)
+    assert all(p.mode == MeasuredPoint.MODE_KINEMATIC for p in fresh.points)
