@@ -24,10 +24,10 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 from std_msgs.msg import Bool
 
 sys.path.insert(0, str(Path(__file__).parent / "helpers"))
-from fake_fusion import TILT_RAD, TIP_COV_M2, FakeFusion  # noqa: E402
+from fake_fusion import TILT_RAD, TIP_COV_M2, FakeFusion
 
-from rtsins_msgs.msg import ButtonEvent, MeasuredPoint  # noqa: E402
-from rtsins_msgs.srv import MeasurePoint, SetPath  # noqa: E402
+from rtsins_msgs.msg import ButtonEvent, MeasuredPoint
+from rtsins_msgs.srv import MeasurePoint, SetPath
 
 TIP_M = np.array([21.345, -3.21, 1.234])
 FAST = [
