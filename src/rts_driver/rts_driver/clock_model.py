@@ -1,10 +1,11 @@
-"""Online fit of the host clock against the instrument's clock: offset and drift.
+"""Online fit of the instrument's clock against the host clock: offset and drift.
 
-Model: ``host_s = host_ref_s + offset_s + (1 + drift) * (instrument_s - instrument_ref_s)``, a
-least-squares line over a sliding window of (instrument time, host stamp) pairs, both taken
-relative to the first pair so the numbers stay small. Pairs far off the current line (a
-serial hiccup, a late reply) are rejected and counted; an instrument clock that jumps back
-(power cycle) restarts the fit.
+Model: ``instrument_s - host_s = offset_s + drift * (host_s - host_ref_s)`` over a sliding
+window of (host stamp, instrument time) pairs, relative to the first pair so the numbers stay
+small; ``drift_ppm`` > 0 means the instrument clock runs fast. Host stamps of a serial link are
+late now and then (a descheduled reader), never early, so the fit is robust: least squares,
+then pairs off the line by more than 3 MAD-sigmas are left out and the line refitted. An
+instrument clock that jumps back (power cycle) restarts the fit.
 """
 
 from __future__ import annotations
@@ -24,12 +25,13 @@ class ClockFit:
     drift_ppm: float = math.nan
     residual_rms_s: float = math.nan
     n_pairs: int = 0
+    n_used: int = 0
     rejected: int = 0
     resets: int = 0
 
 
 class ClockModel:
-    """Sliding-window line fit of host time over instrument time.
+    """Sliding-window robust line fit of (instrument - host) time over host time.
 
     Parameters
     ----------
@@ -37,21 +39,21 @@ class ClockModel:
         Pairs kept in the fit.
     min_pairs : int
         Pairs needed before the fit is reported.
-    reject_s : float
-        Floor of the outlier gate, s (the gate is max(reject_s, 5 * rms)).
+    floor_s : float
+        Smallest outlier gate, s (the instrument's ms resolution sets the noise floor).
     """
 
-    def __init__(self, window: int = 600, min_pairs: int = 20, reject_s: float = 0.005) -> None:
+    def __init__(self, window: int = 600, min_pairs: int = 20, floor_s: float = 0.0005) -> None:
         self.window = window
         self.min_pairs = min_pairs
-        self.reject_s = reject_s
+        self.floor_s = floor_s
         self._pairs: deque[tuple[float, float]] = deque(maxlen=window)
         self._ref: tuple[float, float] | None = None
         self._last_instrument_s = -math.inf
         self.fit = ClockFit()
 
     def add(self, instrument_s: float, host_s: float) -> bool:
-        """Add one pair; returns False when it was rejected (non-finite or off the line)."""
+        """Add one pair; returns False when it was rejected as non-finite."""
         if not (math.isfinite(instrument_s) and math.isfinite(host_s)):
             self.fit.rejected += 1
             return False
@@ -60,17 +62,11 @@ class ClockModel:
             self._pairs.clear()
             self._ref = None
             self.fit = ClockFit(rejected=self.fit.rejected, resets=self.fit.resets + 1)
+        self._last_instrument_s = instrument_s
         if self._ref is None:
-            self._ref = (instrument_s, host_s)
-        x = instrument_s - self._ref[0]
-        y = host_s - self._ref[1] - x
-        if self.fit.n_pairs >= self.min_pairs:
-            predicted = self.fit.offset_s + self.fit.drift_ppm * 1e-6 * x
-            gate_s = max(self.reject_s, 5.0 * self.fit.residual_rms_s)
-            if abs(y - predicted) > gate_s:
-                self.fit.rejected += 1
-                return False
-        self._last_instrument_s = max(self._last_instrument_s, instrument_s)
+            self._ref = (host_s, instrument_s)
+        x = host_s - self._ref[0]
+        y = (instrument_s - self._ref[1]) - x
         self._pairs.append((x, y))
         self._refit()
         return True
@@ -78,24 +74,33 @@ class ClockModel:
     def _refit(self) -> None:
         n = len(self._pairs)
         self.fit.n_pairs = n
-        if n < max(self.min_pairs, 2):
+        if n < max(self.min_pairs, 3):
             return
         data = np.asarray(self._pairs)
         x, y = data[:, 0], data[:, 1]
-        x_mean = float(x.mean())
-        spread = float(np.sum((x - x_mean) ** 2))
-        if spread <= 0.0:
-            return
-        slope = float(np.sum((x - x_mean) * (y - y.mean())) / spread)
-        intercept = float(y.mean() - slope * x_mean)
+        used = np.ones(n, dtype=bool)
+        slope = intercept = 0.0
+        for _ in range(3):
+            if np.ptp(x[used]) <= 0.0:
+                return
+            slope, intercept = np.polyfit(x[used], y[used], 1)
+            residual = y - (intercept + slope * x)
+            mad = float(np.median(np.abs(residual[used] - np.median(residual[used]))))
+            gate = max(3.0 * 1.4826 * mad, self.floor_s)
+            new_used = np.abs(residual) <= gate
+            if new_used.sum() < 3 or np.array_equal(new_used, used):
+                break
+            used = new_used
         residual = y - (intercept + slope * x)
-        self.fit.offset_s = intercept
-        self.fit.drift_ppm = slope * 1e6
-        self.fit.residual_rms_s = float(np.sqrt(np.mean(residual**2)))
+        self.fit.offset_s = float(intercept)
+        self.fit.drift_ppm = float(slope) * 1e6
+        self.fit.residual_rms_s = float(np.sqrt(np.mean(residual[used] ** 2)))
+        self.fit.n_used = int(used.sum())
 
     def host_time(self, instrument_s: float) -> float:
         """Host time of an instrument time under the current fit (NaN before the fit)."""
-        if self._ref is None or self.fit.n_pairs < self.min_pairs:
+        if self._ref is None or self.fit.n_pairs < self.min_pairs or math.isnan(self.fit.offset_s):
             return math.nan
-        x = instrument_s - self._ref[0]
-        return self._ref[1] + x + self.fit.offset_s + self.fit.drift_ppm * 1e-6 * x
+        # instrument - ref_i = x + offset + drift * x, solved for x
+        x = (instrument_s - self._ref[1] - self.fit.offset_s) / (1.0 + self.fit.drift_ppm * 1e-6)
+        return self._ref[0] + x

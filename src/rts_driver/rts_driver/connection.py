@@ -50,6 +50,8 @@ class StampedSerialConnection(SerialConnection):
     def send_binary(self, data: bytes) -> None:
         try:
             super().send_binary(data)
+        except TimeoutError:
+            raise
         except (serial.SerialException, OSError) as exc:
             self.port_error = exc
             raise ConnectionError(f"serial write failed: {exc}") from exc
@@ -57,6 +59,8 @@ class StampedSerialConnection(SerialConnection):
     def receive_binary(self) -> bytes:
         try:
             answer = super().receive_binary()
+        except TimeoutError:
+            raise  # an OSError too, but a silent instrument, not a lost port
         except (serial.SerialException, OSError) as exc:
             self.port_error = exc
             raise ConnectionError(f"serial read failed: {exc}") from exc

@@ -401,7 +401,9 @@ class TS16Model:
                     noise_m = rng.normal(0.0, cfg.sigma_distance_m)
                     raw_m = d_true - PHYSICAL_PRISM_CONSTANT_M + noise_m
                     s.last_distance_m = raw_m + s.prism_correction_m
-                    s.last_dist_time_ms = round(self.instrument_time_ms(t_e), 3)
+                    s.last_dist_time_ms = float(
+                        round(self.instrument_time_ms(t_e))
+                    )  # SYSTIME: whole ms
                     s.last_edm_epoch_s = t_e
                     dist_new = True
                 distance_m = s.last_distance_m
@@ -674,7 +676,9 @@ class EmulatorServer:
     def _send(self, reply: Reply, t_rx: float) -> None:
         faults = self.model.faults
         payload = reply.text.encode("ascii") + b"\r\n"
-        if faults.take("malformed"):
+        if reply.truth is None:
+            pass  # line faults hit measurement replies, where a driver must cope with them
+        elif faults.take("malformed"):
             payload = _corrupt(payload, self.model.rng)
         elif faults.take("truncated"):
             payload = payload[: max(1, len(payload) // 2)]

@@ -9,8 +9,8 @@ trajectory time 3 s) or as a line on the control interface (``busy 5`` or ``busy
 | lock_lost   | -                 | lock drops once (prism still findable by a search)            |
 | angle_only  | replies (10)      | measurement replies are 1285 (angles, no distance), lock kept |
 | busy        | replies (5)       | measurement replies are 1293 TMC_BUSY                         |
-| malformed   | replies (1)       | replies (any RPC) come back corrupted, with terminator        |
-| truncated   | replies (1)       | replies stop half way, no terminator                          |
+| malformed   | replies (1)       | measurement replies come back corrupted, terminator kept    |
+| truncated   | replies (1)       | measurement replies stop half way, no terminator              |
 | silence     | duration s (1.5)  | requests are read and never answered                          |
 | drop_port   | duration s (1)    | the pseudo-terminal goes away and comes back (same link path) |
 """

@@ -131,8 +131,11 @@ class GeoComSession:
         self.settings = settings
         self.log = logger
         self.conn.set_timeout(settings.reply_timeout_s)
+        # geocompy logs every timeout with a traceback; the driver reports link events itself
+        gc_logger = logger.getChild("geocompy")
+        gc_logger.setLevel(logging.CRITICAL)
         # geocompy's constructor sends LF + NullProc and syncs the double precision
-        self.tps = GeoCom(connection, logger=logger.getChild("geocompy"), attempts=attempts)
+        self.tps = GeoCom(connection, logger=gc_logger, attempts=attempts)
         self.use_full_meas = True
         self.info = InstrumentInfo()
 
@@ -295,7 +298,10 @@ class GeoComSession:
     def lock_status(self) -> int | None:
         """MOT_ReadLockStatus: 0 locked out, 1 locked in, 2 prediction; None if unknown."""
         resp = self._call(self.tps.mot.get_lockon_status)
-        if response_code(resp) != 0 or resp.params is None:
+        code = response_code(resp)
+        if code in rc.COMMUNICATION_CODES:
+            self.recover_link()
+        if code != 0 or resp.params is None:
             return None
         try:
             return int(resp.params.value)

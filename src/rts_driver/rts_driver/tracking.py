@@ -364,7 +364,7 @@ class TrackingDriver:
                     no_distance_run = 0
                 else:
                     no_distance_run += 1
-                self._handle_measurement(raw, kind, lock_state)
+                self.handle_reply(raw, lock_state)
                 if lock_state != 0:
                     self._set_state("tracking", f"tracking {self.info.name}")
             if lock_state == 0:
@@ -410,10 +410,26 @@ class TrackingDriver:
         return False
 
     # -- one reply -----------------------------------------------------------------------------
-    def _handle_measurement(
-        self, raw: RawMeasurement, kind: rc.MeasurementClass, lock_state: int
-    ) -> None:
+    def handle_reply(self, raw: RawMeasurement, lock_state: int) -> Observation | None:
+        """Turn one measurement reply into an observation and hand it to the sink.
+
+        Parameters
+        ----------
+        raw : RawMeasurement
+            The reply as the session read it.
+        lock_state : int
+            Lock state the driver believes in (MOT_ReadLockStatus).
+
+        Returns
+        -------
+        Observation | None
+            The published observation, or None when the reply carries nothing usable
+            (error code, implausible values, lock out); each case is counted.
+        """
         cfg = self.config
+        kind = rc.classify(raw.return_code)
+        if kind == rc.MeasurementClass.ERROR:
+            return None
         hz, zenith = raw.hz_rad, raw.zenith_rad
         if not (
             math.isfinite(hz)
@@ -423,7 +439,10 @@ class TrackingDriver:
             and math.isfinite(raw.receive_time_s)
         ):
             self._count("rejected_values")
-            return
+            return None
+        if zenith > math.pi:
+            # face II: the same direction as face I (Hz + pi, V' = 2 pi - V)
+            hz, zenith = hz + math.pi, TWO_PI - zenith
         hz = wrap_hz(hz)
         distance_m = raw.slope_distance_m
         full = kind == rc.MeasurementClass.FULL
@@ -444,7 +463,7 @@ class TrackingDriver:
             else 0.0
         )
         stamp_s = raw.receive_time_s - transmission_s - cfg.latency_s
-        instrument_s = raw.dist_time_ms * 1e-3 if distance_new else math.nan
+        instrument_s = raw.dist_time_ms / 1000.0 if distance_new else math.nan
         if distance_new and raw.dist_time_ms > 0.0:
             self.clock_model.add(instrument_s, stamp_s)
         if distance_new:
@@ -458,7 +477,7 @@ class TrackingDriver:
         if lock_state == 0 and not cfg.publish_unlocked:
             # the telescope no longer points at the prism: these angles would mislead the filter
             self._count("suppressed_unlocked")
-            return
+            return None
         self._last_direction = (hz, zenith)
         # the ATR's lateral pointing error, as angles at the prism's distance
         d_m = (
@@ -493,3 +512,4 @@ class TrackingDriver:
         except Exception:
             self.log.exception("observation sink failed")
         self._count("published")
+        return obs
