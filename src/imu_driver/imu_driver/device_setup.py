@@ -182,19 +182,17 @@ class MtiDevice:
             frame = self._next_frame(deadline)
             if frame is None:
                 return None
+            if frame.mid == Mid.WAKEUP:
+                # acking a WakeUp within 500 ms keeps the device in Config after a reset
+                self.send(Mid.WAKEUP_ACK)
+                self.wakeups_acked += 1
             if frame.mid in mids:
                 return frame
             if frame.mid == Mid.ERROR:
                 code = frame.data[0] if frame.data else None
                 text = ERROR_TEXT.get(code or -1, "unknown error")
                 raise DeviceError(f"device error {code}: {text}", code)
-            if frame.mid == Mid.WAKEUP:
-                # acking a WakeUp within 500 ms keeps the device in Config after a reset
-                self.send(Mid.WAKEUP_ACK)
-                self.wakeups_acked += 1
-                if Mid.WAKEUP in mids:
-                    return frame
-            elif self.on_frame is not None:
+            if frame.mid != Mid.WAKEUP and self.on_frame is not None:
                 self.on_frame(frame)
 
     def request(self, mid: int, data: bytes = b"", answer: int | None = None,

@@ -254,8 +254,9 @@ class MtiEmulator:
         """Answer one host message like an MTi-630."""
         self.counters.config_messages += 1
         if mid == Mid.WAKEUP_ACK:
-            self.wakeup_deadline = None
-            self.measuring = False
+            if self.wakeup_deadline is not None:  # only within the 500 ms after WakeUp
+                self.wakeup_deadline = None
+                self.measuring = False
         elif mid == Mid.GOTO_CONFIG:
             self.measuring = False
             self.wakeup_deadline = None

@@ -6,7 +6,6 @@ import json
 import subprocess
 import sys
 from collections.abc import Iterator
-from pathlib import Path
 from typing import Any
 
 import pytest
@@ -56,11 +55,3 @@ def start_emulator() -> Iterator[Any]:
     for emu in started:
         emu.stop()
 
-
-def read_truth(path: Path) -> dict[int, tuple[float, str]]:
-    """Emulator truth log: sample time fine -> (true host time, faults)."""
-    truth = {}
-    for line in path.read_text().splitlines()[1:]:
-        _, stf, _, t_s, fault = line.split(",")
-        truth[int(stf)] = (float(t_s), fault)
-    return truth
