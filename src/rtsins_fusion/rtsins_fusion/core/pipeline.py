@@ -86,7 +86,10 @@ class FusionPipeline:
     Attributes
     ----------
     rejected
-        Counter of dropped inputs and removed observations by reason.
+        Counter of dropped inputs by reason.
+    test_outcomes
+        Counter of what the tests did: "lom_rejected", "observations_removed",
+        "epochs_rejected" (F-eq 18-19).
     phase
         "waiting", "leveling", "aligning", "tracking" or "coasting".
     """
@@ -96,6 +99,7 @@ class FusionPipeline:
         c = self.config
         self.rejected: Counter[str] = Counter()
         self.accepted: Counter[str] = Counter()
+        self.test_outcomes: Counter[str] = Counter()
         self._heap: list[tuple[float, int, int, object]] = []
         self._seq = count()
         self._newest_s = -math.inf
@@ -281,9 +285,11 @@ class FusionPipeline:
                 self.phase = "tracking"
         n_removed = int(res.removed[i].sum())
         if n_removed:
-            self.rejected["rts_observation_removed"] += n_removed
+            self.test_outcomes["observations_removed"] += n_removed
         if res.epoch_rejected[i]:
-            self.rejected["rts_epoch_rejected"] += 1
+            self.test_outcomes["epochs_rejected"] += 1
+        if res.lom_rejected[i]:
+            self.test_outcomes["lom_rejected"] += 1
         return UpdateReport(
             t_s=ob.t_s,
             model=c.model,
