@@ -16,6 +16,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+# beyond any plausible clock reading (UNIX time or an uptime), s: not a time at all
+MAX_TIME_S = 1e11
+
 
 @dataclass
 class ClockFit:
@@ -54,7 +57,10 @@ class ClockModel:
 
     def add(self, instrument_s: float, host_s: float) -> bool:
         """Add one pair; returns False when it was rejected as non-finite."""
-        if not (math.isfinite(instrument_s) and math.isfinite(host_s)):
+        if (
+            not (math.isfinite(instrument_s) and math.isfinite(host_s))
+            or max(abs(instrument_s), abs(host_s)) > MAX_TIME_S
+        ):
             self.fit.rejected += 1
             return False
         if instrument_s < self._last_instrument_s - 1.0:
@@ -67,6 +73,12 @@ class ClockModel:
             self._ref = (host_s, instrument_s)
         x = host_s - self._ref[0]
         y = (instrument_s - self._ref[1]) - x
+        if abs(x) > 1e6 or abs(y) > 1e3:
+            # a host jump of days or an instrument 1000 s off the line: restart from this pair
+            self._pairs.clear()
+            self._ref = (host_s, instrument_s)
+            self.fit = ClockFit(rejected=self.fit.rejected, resets=self.fit.resets + 1)
+            x = y = 0.0
         self._pairs.append((x, y))
         self._refit()
         return True
@@ -80,14 +92,16 @@ class ClockModel:
         x, y = data[:, 0], data[:, 1]
         used = np.ones(n, dtype=bool)
         slope = intercept = 0.0
-        for _ in range(3):
+        for _ in range(5):
             if np.ptp(x[used]) <= 0.0:
                 return
             slope, intercept = np.polyfit(x[used], y[used], 1)
             residual = y - (intercept + slope * x)
-            mad = float(np.median(np.abs(residual[used] - np.median(residual[used]))))
+            # centred on the median: the first line is pulled by the late stamps, the median not
+            centre = float(np.median(residual[used]))
+            mad = float(np.median(np.abs(residual[used] - centre)))
             gate = max(3.0 * 1.4826 * mad, self.floor_s)
-            new_used = np.abs(residual) <= gate
+            new_used = np.abs(residual - centre) <= gate
             if new_used.sum() < 3 or np.array_equal(new_used, used):
                 break
             used = new_used

@@ -41,7 +41,7 @@ from rts_driver import return_codes as rc
 from rts_driver.emulator_faults import FaultSpec, FaultState, parse_fault
 from rts_driver.motion import GON_RAD, Trajectory, builtin_circle, load_motion_csv, to_spherical
 
-_REQUEST = re.compile(r"^%R1Q,(\d+)(?:,(\d+))?(?:,(\d+))?:(.*)$")
+_REQUEST = re.compile(r"^%R1Q,(\d+)(?:,(\d+))?(?:,(\d+))?:(.*)$", re.ASCII)
 PRISM_CONSTANTS_M: dict[int, float] = {0: 0.0, 1: 0.0175, 2: 0.0344, 3: 0.0231, 7: 0.030, 9: 0.0}
 # the physical prism on the emulated pole: a GRZ4/GRZ122 360° prism
 PHYSICAL_PRISM_CONSTANT_M = PRISM_CONSTANTS_M[3]
@@ -176,7 +176,7 @@ class TS16Model:
         line = line.strip("\r\n")
         if not line:
             return None
-        match = _REQUEST.match(line)
+        match = _REQUEST.match(line) if line.isascii() else None
         if not match:
             return Reply(f"%R1P,{rc.GRC_OK},0:3080")  # COM_CANT_DECODE_REQ
         rpc_text, trid_text, crc_text, params_text = match.groups()

@@ -21,7 +21,7 @@ from geocompy.geo.gctypes import GeoComResponse
 from rts_driver import return_codes as rc
 from rts_driver.connection import StampedConnection
 
-_RC_FIELD = re.compile(r"^%R1P,\d+,\d+(?:,\d+)?:(\d{1,6})")
+_RC_FIELD = re.compile(r"^%R1P,\d+,\d+(?:,\d+)?:(\d{1,6})", re.ASCII)
 # A-priori plausibility of a reply (rad, m): values outside are rejected, not published.
 MAX_DISTANCE_M = 10_000.0
 
