@@ -62,9 +62,6 @@ class FusionNode(Node):
         if reliability is None:
             raise ValueError(f"input_reliability must be reliable or best_effort, "
                              f"got {s['input_reliability']!r}")
-        qos_in = QoSProfile(depth=int(s["queue_depth"]), reliability=reliability)
-        self.create_subscription(Imu, s["imu_topic"], self._on_imu, qos_in)
-        self.create_subscription(RtsObservation, s["rts_topic"], self._on_rts, qos_in)
         qos_out = QoSProfile(depth=OUTPUT_DEPTH, reliability=ReliabilityPolicy.RELIABLE)
         self.publishers_by_topic = {
             ODOMETRY_TOPIC: self.create_publisher(Odometry, ODOMETRY_TOPIC, qos_out),
@@ -85,6 +82,10 @@ class FusionNode(Node):
         self._pending_rejections: Counter[str] = Counter()
         self._last_rejection_log_s = -math.inf
         self.create_timer(float(s["diagnostics_period_s"]), self._publish_diagnostics)
+        # subscriptions last: who sees them (a replay waiting for us) can also see our outputs
+        qos_in = QoSProfile(depth=int(s["queue_depth"]), reliability=reliability)
+        self.create_subscription(Imu, s["imu_topic"], self._on_imu, qos_in)
+        self.create_subscription(RtsObservation, s["rts_topic"], self._on_rts, qos_in)
         self.get_logger().info(
             f"fusion ready for input: model {self.config.model}, reorder buffer "
             f"{self.config.reorder_buffer_s} s, lever arm {self.config.lever_arm_m} m, "

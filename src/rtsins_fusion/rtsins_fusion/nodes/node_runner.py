@@ -8,7 +8,7 @@ from collections.abc import Callable
 from typing import Any
 
 import rclpy
-from rclpy.executors import ExternalShutdownException
+from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 
 
@@ -27,6 +27,21 @@ def message_class(type_name: str) -> Any:
         return getattr(importlib.import_module(f"{parts[0]}.msg"), parts[2])
     except (ImportError, AttributeError) as exc:
         raise ValueError(f"message type {type_name!r} is not available: {exc}") from exc
+
+
+def make_executor() -> Executor:
+    """Return rclpy's EventsExecutor where it exists, else a SingleThreadedExecutor.
+
+    The events executor runs callbacks in the order DDS delivered the messages, across topics,
+    and has a fraction of the per-message overhead: at 400 Hz IMU plus RTS the classic executor
+    falls behind on a loaded machine and takes one message per topic per cycle, so a backlog of
+    IMU samples ends up behind newer RTS epochs (more than the reorder buffer tolerates).
+    """
+    try:
+        from rclpy.experimental import EventsExecutor
+    except ImportError:
+        return SingleThreadedExecutor()
+    return EventsExecutor()
 
 
 def run_node(make_node: Callable[[], Node], args: list[str] | None = None) -> int:
@@ -54,7 +69,12 @@ def run_node(make_node: Callable[[], Node], args: list[str] | None = None) -> in
             print(f"error: {exc}", file=sys.stderr, flush=True)
             code = 1
         if node is not None:
-            rclpy.spin(node)
+            executor = make_executor()
+            executor.add_node(node)
+            # spin_once in a loop: the events executor's spin() does not return on a shut-down
+            # context (Ctrl-C, SIGTERM)
+            while node.context.ok():
+                executor.spin_once(timeout_sec=0.1)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:

@@ -1,9 +1,10 @@
 """``recorder``: write the graph's inputs (and optionally outputs) to a rosbag2 MCAP bag.
 
 Messages are taken as the serialized CDR bytes rclpy receives and written unchanged with
-rosbags, so a bag holds exactly what went over DDS. A topic is subscribed when its first
-publisher appears, with the publishers' reliability (a best-effort sensor topic is matched too).
+rosbags, so a bag holds exactly what went over DDS.
 The log time of a message is the node's clock at reception (sim time under ``use_sim_time``).
+Topics of the contract are subscribed at start (reliable); one whose publishers are all best
+effort is re-subscribed best effort when they appear.
 
 Parameters
 ----------
@@ -63,20 +64,34 @@ class RecorderNode(Node):
         self.connections: dict[str, object] = {}
         self.counts: dict[str, int] = dict.fromkeys(topics, 0)
         self.write_errors = 0
-        self._subscriptions: list = []
+        self._subs: dict[str, object] = {}
+        self._types: dict[str, object] = {}
+        self._reliable: dict[str, bool] = {}
         self._closed = False
         self.create_timer(DISCOVERY_PERIOD_S, self._discover)
         self.get_logger().info(f"recording {', '.join(topics)} to {self.bag_path}")
         self._discover()
 
     def _discover(self) -> None:
-        """Subscribe to every wanted topic that has a publisher now."""
+        """Subscribe to wanted topics; match best-effort-only publishers when they appear.
+
+        Contract topics (known types) are subscribed at once, reliably, so nothing published
+        after the recorder started is missed. Other topics wait for a publisher to name their
+        type. A topic whose publishers are all best effort gets a best-effort subscription
+        (a reliable one would not match them).
+        """
         known = dict(self.get_topic_names_and_types())
         for topic in self.wanted:
-            if topic in self.connections:
-                continue
+            if self.connections.get(topic, "") is None:
+                continue  # refused before
             publishers = self.get_publishers_info_by_topic(topic)
-            if not publishers:
+            best_effort_only = bool(publishers) and not any(
+                p.qos_profile.reliability == ReliabilityPolicy.RELIABLE for p in publishers)
+            if topic in self.connections:
+                if best_effort_only and self._reliable.get(topic, False):
+                    self.destroy_subscription(self._subs.pop(topic))
+                    self._subscribe(topic, self._types[topic], self.connections[topic],
+                                    reliable=False)
                 continue
             graph_types = list(known.get(topic, []))
             type_name = TOPIC_TYPES.get(topic) or (graph_types[0] if graph_types else None)
@@ -95,20 +110,18 @@ class RecorderNode(Node):
                 self.get_logger().error(f"cannot record {topic}: {exc}")
                 self.connections[topic] = None
                 continue
-            reliable = any(
-                p.qos_profile.reliability == ReliabilityPolicy.RELIABLE for p in publishers
-            )
-            reliability = ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT
-            qos = QoSProfile(depth=QUEUE_DEPTH, reliability=reliability,
-                             durability=DurabilityPolicy.VOLATILE)
             self.connections[topic] = conn
-            self._subscriptions.append(self.create_subscription(
-                msg_type, topic, lambda raw, t=topic, c=conn: self._write(t, c, raw), qos,
-                raw=True,
-            ))
-            self.get_logger().info(
-                f"subscribed {topic} ({type_name}, {'reliable' if reliable else 'best effort'})"
-            )
+            self._types[topic] = msg_type
+            self._subscribe(topic, msg_type, conn, reliable=not best_effort_only)
+
+    def _subscribe(self, topic: str, msg_type: object, conn: object, reliable: bool) -> None:
+        reliability = ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT
+        qos = QoSProfile(depth=QUEUE_DEPTH, reliability=reliability,
+                         durability=DurabilityPolicy.VOLATILE)
+        self._subs[topic] = self.create_subscription(
+            msg_type, topic, lambda raw, t=topic, c=conn: self._write(t, c, raw), qos, raw=True)
+        self._reliable[topic] = reliable
+        self.get_logger().info(f"subscribed {topic} ({'reliable' if reliable else 'best effort'})")
 
     def _write(self, topic: str, conn: object, raw: bytes) -> None:
         if self._closed:

@@ -24,6 +24,8 @@ clock_rate_hz : float
 wait_for_topics : string array
     Before starting, wait until each of these topics has a subscriber (at most
     ``wait_timeout_s``), so nothing at the start is lost.
+min_subscribers : int
+    How many subscribers each of those topics needs (e.g. 2: the fusion node and a recorder).
 wait_timeout_s : float
     Longest wait for those subscribers, s (then the replay starts anyway, with a warning).
 start_delay_s : float
@@ -73,6 +75,7 @@ class ReplayNode(Node):
         clock_rate_hz = float(self.declare_parameter("clock_rate_hz", 100.0).value)
         self.wait_for_topics = [t for t in self.declare_parameter("wait_for_topics", [""]).value
                                 if t]
+        self.min_subscribers = int(self.declare_parameter("min_subscribers", 1).value)
         self.wait_timeout_s = float(self.declare_parameter("wait_timeout_s", 10.0).value)
         self.start_delay_s = float(self.declare_parameter("start_delay_s", 0.0).value)
         self.exit_at_end = bool(self.declare_parameter("exit_at_end", True).value)
@@ -193,9 +196,12 @@ class ReplayNode(Node):
             if pub is None:
                 self.get_logger().warning(f"wait_for_topics: the bag has no {topic}")
                 continue
-            while pub.get_subscription_count() == 0 and not self._stop.is_set():
+            while (pub.get_subscription_count() < self.min_subscribers
+                   and not self._stop.is_set()):
                 if time.monotonic() > deadline:
-                    self.get_logger().warning(f"no subscriber on {topic}: starting anyway")
+                    self.get_logger().warning(
+                        f"{topic}: {pub.get_subscription_count()} of {self.min_subscribers} "
+                        "subscribers after the wait: starting anyway")
                     break
                 self._publish_clock(self._anchor_bag_ns)
                 time.sleep(0.05)
