@@ -308,13 +308,13 @@ def _node_spec(raw: Any, args: dict[str, Any], where: str) -> NodeSpec | None:
     if "name" not in raw:
         raise ProfileError(f"{where}: a node needs a name")
     where = f"{where} ({raw['name']})"
+    enabled = True
     for key, want in (("enabled_if", True), ("disabled_if", False)):
         if key in raw:
             flag = raw[key]
             if flag not in args:
                 raise ProfileError(f"{where}: {key} names unknown argument {flag!r}")
-            if truthy(args[flag]) != want:
-                return None
+            enabled = enabled and truthy(args[flag]) == want
     node = _substitute({k: v for k, v in raw.items()
                         if k not in ("enabled_if", "disabled_if")}, args, where)
     has_exe = bool(node.get("package")) and bool(node.get("executable"))
@@ -323,6 +323,8 @@ def _node_spec(raw: Any, args: dict[str, Any], where: str) -> NodeSpec | None:
     on_exit = node.get("on_exit", "fail")
     if on_exit not in ON_EXIT_POLICIES:
         raise ProfileError(f"{where}: on_exit must be one of {ON_EXIT_POLICIES}")
+    if not enabled:
+        return None  # checked above like the others, so a typo shows before it is needed
     files: list[Path] = []
     inline: dict[str, Any] = {}
     for entry in node.get("parameters") or []:
