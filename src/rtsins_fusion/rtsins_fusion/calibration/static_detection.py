@@ -2,13 +2,14 @@
 
 A sample is static when the moving standard deviation of every accelerometer axis (and the
 gyro rate, if given) is below a threshold. Contiguous static runs become candidate windows;
-a candidate is rejected, with a counted reason, when it is too short, contains NaN or a time
-gap, or drifts (slow motion that passes the noise threshold: the means of its first and last
-thirds differ by more than ``max_drift_sigma`` standard errors).
+a time gap or a NaN sample ends a window; a candidate is rejected, with a counted reason,
+when it is too short or drifts (slow motion that passes the noise threshold: the means of
+its first and last thirds differ by more than ``max_drift_sigma`` standard errors).
 """
 
 from __future__ import annotations
 
+import itertools
 from collections import Counter
 from dataclasses import dataclass, field
 
@@ -28,7 +29,7 @@ class Rejection:
     t_start_s: float
     t_end_s: float
     n_samples: int
-    reason: str  # "too short", "NaN", "time gap", "drifting"
+    reason: str  # "too short", "drifting"
     detail: str
 
 
@@ -42,6 +43,7 @@ class DetectionReport:
     n_samples: int
     n_nan_samples: int
     rate_hz: float
+    n_time_gaps: int = 0
     windows_idx: list[tuple[int, int]] = field(default_factory=list)
 
     def counts(self) -> dict[str, int]:
@@ -54,7 +56,7 @@ class DetectionReport:
         return (f"found {len(self.poses)} static windows in {self.n_samples} samples at "
                 f"{self.rate_hz:.1f} Hz (threshold {1e3 * self.accel_std_threshold_m_s2:.1f} "
                 f"mm/s^2 moving std); rejected candidates: {rej}; NaN samples: "
-                f"{self.n_nan_samples}")
+                f"{self.n_nan_samples}; time gaps: {self.n_time_gaps}")
 
 
 def moving_std(x: np.ndarray, w: int) -> np.ndarray:
@@ -134,13 +136,14 @@ def detect_static_windows(
     rejections: list[Rejection] = []
     idx: list[tuple[int, int]] = []
     edges = np.flatnonzero(np.diff(np.concatenate([[0], static.astype(int), [0]])))
+    runs = []
+    for s, e in zip(edges[0::2], edges[1::2], strict=True):
+        # a gap in the time stamps ends a window: the pose may have changed unseen
+        cuts = [s, *(s + 1 + np.flatnonzero(gaps[s + 1 : e])), e]
+        runs += list(itertools.pairwise(cuts))
     trim = round(trim_s * rate)
-    for k, (s, e) in enumerate(zip(edges[0::2], edges[1::2], strict=True)):
+    for k, (s, e) in enumerate(runs):
         t0, t1 = t[s], t[e - 1]
-        if np.any(gaps[s + 1 : e]):
-            rejections.append(Rejection(t0, t1, e - s, "time gap",
-                                        "the window contains a gap in the time stamps"))
-            continue
         s2, e2 = s + trim, e - trim
         dur = (t[e2 - 1] - t[s2]) if e2 - s2 > 1 else 0.0
         if dur < min_duration_s or e2 - s2 < min_samples:
@@ -163,4 +166,4 @@ def detect_static_windows(
                                        min_samples))
         idx.append((int(s2), int(e2)))
     return DetectionReport(poses, rejections, float(accel_std_threshold_m_s2), a.shape[0],
-                           int(np.sum(nan_rows)), rate, idx)
+                           int(np.sum(nan_rows)), rate, int(np.sum(gaps)), idx)

@@ -162,6 +162,31 @@ def run_variant(n_samples: int, rng: np.random.Generator, quick: bool) -> dict:
     return res
 
 
+def replications(n_runs: int, n_samples: int, rng: np.random.Generator) -> dict:
+    """Repeat the whole chain (calibration, mounting, evaluation) to show the spread."""
+    sp: dict[str, list[float]] = {m: [] for m in PAPER_T7}
+    ok_i2 = ok_m2 = ok_t5 = ok_order = 0
+    for _ in tqdm(range(n_runs), desc=f"replications n={n_samples}", leave=False):
+        v = run_variant(n_samples, rng, quick=True)
+        for m in sp:
+            sp[m].append(v["evaluation"][m]["sigma_p_mm"])
+        ok_i2 += int(np.all(np.abs(v["accel"]["I2"]["z_vs_truth"]) < 3))
+        ok_m2 += int(np.all(np.abs(v["mounting"]["M2"]["z_vs_truth"]) < 3))
+        acc = [v["accel"][m]["global_test"]["accepted"] for m in ("I0", "I1", "I2")]
+        ok_t5 += int(acc == [False, False, True])
+        e = {m: v["evaluation"][m]["sigma_p_mm"] for m in ("I0", "I1", "I2")}
+        ok_order += int(e["I0"] > 1.5 * e["I1"] and e["I1"] > e["I2"])
+    return {
+        "runs": n_runs, "n_samples": n_samples,
+        "sigma_p_mm_median_p5_p95": {m: [float(np.median(x)), float(np.percentile(x, 5)),
+                                         float(np.percentile(x, 95))] for m, x in sp.items()},
+        "fraction_I2_all_within_3sigma": ok_i2 / n_runs,
+        "fraction_M2_within_3sigma": ok_m2 / n_runs,
+        "fraction_table5_pattern": ok_t5 / n_runs,
+        "fraction_order_I0_I1_I2": ok_order / n_runs,
+    }
+
+
 def monte_carlo_sigmas(n_runs: int, n_samples: int, rng: np.random.Generator) -> dict:
     """Empirical spread of I2 estimates over repeated simulations vs the formal sigmas."""
     s24 = ps.scheme("24")
@@ -189,6 +214,47 @@ def _sensitivity(quick: bool, cov_p9: np.ndarray) -> dict:
                             0.4 * GON, 1.40, n_base=n_base, cov_p9=cov_p9)
     return {"n_base": n_base, "leveling": lev.to_dict(), "pole": pole.to_dict(),
             "_objects": {"leveling": lev, "pole": pole}}
+
+
+def noise_study(quick: bool, rng: np.random.Generator, out_dir: Path) -> dict:
+    """Allan read-off on a simulated static recording with F-Table 1 white noise."""
+    from rtsins_fusion.calibration.allan_noise import imu_noise
+
+    fs = 100.0
+    n = int(fs * (1200 if quick else 7200))
+    n_acc = 160e-6 * 9.80665  # F-Table 1 sqrt(S_a) = 160 ug/sqrt(Hz)
+    n_gyr = 1e-2 * np.pi / 180.0  # F-Table 1 sqrt(S_g) = 0.01 deg/s/sqrt(Hz)
+    # slow bias wander (random walk) so that the ADEV curve has a minimum
+    acc = n_acc * np.sqrt(fs) * rng.standard_normal((n, 3)) + np.cumsum(
+        2e-6 / np.sqrt(fs) * rng.standard_normal((n, 3)), axis=0)
+    gyr = n_gyr * np.sqrt(fs) * rng.standard_normal((n, 3)) + np.cumsum(
+        2e-6 / np.sqrt(fs) * rng.standard_normal((n, 3)), axis=0)
+    vals, det = imu_noise(np.arange(n) / fs, acc, gyr)
+    plots.plot_allan(det["curves"], out_dir / "allan.png")
+    from rtsins_fusion.calibration.calibration_files import write_noise
+
+    write_noise(out_dir / "imu_noise_simulated.yaml", vals, "simulation (F-Table 1 white noise)",
+                {"rate_hz": fs, "duration_s": n / fs, "minimum_reached": det["minimum_reached"]})
+    return {"duration_s": n / fs, "values": vals,
+            "truth": {"accel_white_noise_ug_per_sqrt_hz": 160.0,
+                      "gyro_white_noise_deg_s_per_sqrt_hz": 0.01},
+            "ratio_white_accel": vals["accel_white_noise_ug_per_sqrt_hz"] / 160.0,
+            "ratio_white_gyro": vals["gyro_white_noise_deg_s_per_sqrt_hz"] / 0.01,
+            "minimum_reached": det["minimum_reached"]}
+
+
+def write_example_files(results: dict, out_dir: Path) -> None:
+    """The YAML files a user gets (from the 50-sample variant): accel (FLU) and mounting."""
+    from rtsins_fusion.calibration import calibration_files as cf
+
+    obj = results["variants"]["paper_effective_50"]["_objects"]
+    cf.write_accel_calibration(out_dir / "accel_calibration_I2.yaml", obj["cals"]["I2"],
+                               "simulation: truth C-Tables 2-4, 24 positions, 50 samples/pose",
+                               frame_of_data="frd")
+    m = obj["mounts"]["I2"]
+    cf.write_mounting(out_dir / "mounting_M2.yaml", m.mounting_rad, m.cov_rad2,
+                      m.test.to_dict(), m.pole_length_m, "I2",
+                      "simulation: truth C-Table 6 M2, 40 positions, 2.20 m pole")
 
 
 def _fmt(v: float, nd: int = 1) -> str:
@@ -271,10 +337,14 @@ def run(out_dir: Path, quick: bool) -> int:
     for key, n in tqdm(variants.items(), desc="calibration study"):
         results["variants"][key] = run_variant(n, rng, quick)
     results["monte_carlo"] = monte_carlo_sigmas(30 if quick else 300, 250, rng)
+    results["replications"] = {k: replications(3 if quick else 40, n, rng)
+                               for k, n in variants.items()}
     cov50 = results["variants"]["paper_effective_50"]["_objects"]["cals"]["I2"].cov
     results["sensitivity"] = _sensitivity(quick, cov50)
+    results["noise"] = noise_study(quick, rng, out_dir)
     results["checks"] = checks(results)
     plots.study_figures(results, out_dir)
+    write_example_files(results, out_dir)
     (out_dir / "results.json").write_text(json.dumps(_strip(results), indent=1))
     (out_dir / "reproduction.md").write_text(markdown(_strip(results)))
     failed = [k for k, v in results["checks"].items()
@@ -340,6 +410,12 @@ def checks(results: dict) -> dict:
     yaw_max = [float(np.max(st_p[c, :2, yaw])) for c in big]
     out["sensitivity: yaw dominates pole components at 40 gon"] = {
         "ok": all(y > 0.5 for y in yaw_max), "detail": f"max S_T(yaw) C3-C5 {yaw_max}"}
+    nz = results["noise"]
+    out["noise: white noise recovered within 10 %"] = {
+        "ok": abs(nz["ratio_white_accel"] - 1) < 0.1 and abs(nz["ratio_white_gyro"] - 1) < 0.1,
+        "detail": f"accel {nz['values']['accel_white_noise_ug_per_sqrt_hz']:.1f} ug/sqrt(Hz) "
+                  f"(truth 160), gyro {nz['values']['gyro_white_noise_deg_s_per_sqrt_hz']:.4f}"
+                  " deg/s/sqrt(Hz) (truth 0.01)"}
     mc = results["monte_carlo"]
     eo = np.array(mc["empirical_over_formal"])
     out["MC: formal sigmas match empirical spread"] = {
