@@ -1,0 +1,132 @@
+"""smartpole-launch with real processes: environment, Ctrl-C, escalation, unexpected deaths."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import yaml
+
+# A node stand-in: prints its discovery range, then behaves as told by its first argument.
+NODE = r"""
+import os, signal, sys, time
+mode = sys.argv[1]
+print("range", os.environ.get("ROS_AUTOMATIC_DISCOVERY_RANGE"), "extra", os.environ.get("EXTRA"),
+      flush=True)
+if mode == "stubborn":
+    signal.signal(signal.SIGINT, lambda *a: print("ignoring SIGINT", flush=True))
+    signal.signal(signal.SIGTERM, lambda *a: print("ignoring SIGTERM", flush=True))
+else:
+    def stop(signum, frame):
+        print("stopping on", signal.Signals(signum).name, flush=True)
+        sys.exit(0)
+    signal.signal(signal.SIGINT, stop)
+if mode.startswith("exit"):
+    time.sleep(1.0)
+    sys.exit(int(mode[4:]))
+while True:
+    time.sleep(0.05)
+"""
+
+
+def profiles_file(tmp_path: Path, nodes: list[tuple[str, str, str]]) -> Path:
+    """Write a profile 'test' with the given (name, mode, on_exit) stand-in nodes."""
+    profile = {
+        "environment": {"ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"},
+        "arguments": {"extra": "none"},
+        "nodes": [
+            {"name": name, "command": [sys.executable, "-c", NODE, mode], "on_exit": on_exit,
+             "environment": {"EXTRA": "${extra}"}}
+            for name, mode, on_exit in nodes
+        ],
+    }
+    path = tmp_path / "graph.yaml"
+    path.write_text(yaml.safe_dump({"profiles": {"test": profile}}))
+    return path
+
+
+def start(path: Path, *extra: str) -> subprocess.Popen:
+    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="SUBNET")  # the profile must win
+    return subprocess.Popen(
+        [sys.executable, "-m", "rtsins_fusion.launcher", "test", "--profiles", str(path),
+         "--sigint-timeout", "2", "--sigterm-timeout", "1", *extra],
+        stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env,
+    )
+
+
+def wait_for_lines(proc: subprocess.Popen, needles: list[str], timeout_s: float = 30) -> list[str]:
+    """Read output until every needle has appeared in some line."""
+    lines: list[str] = []
+    deadline = time.monotonic() + timeout_s
+    missing = list(needles)
+    while missing and time.monotonic() < deadline:
+        line = proc.stdout.readline()
+        if not line:
+            break
+        lines.append(line.rstrip("\n"))
+        missing = [n for n in missing if not any(n in x for x in lines)]
+    assert not missing, f"never saw {missing} in:\n" + "\n".join(lines)
+    return lines
+
+
+def test_ctrl_c_stops_every_node_cleanly(tmp_path: Path) -> None:
+    path = profiles_file(tmp_path, [("a", "run", "fail"), ("b", "run", "fail")])
+    proc = start(path, "extra:=hello")
+    lines = wait_for_lines(proc, ["[a] range LOCALHOST extra hello", "[b] range LOCALHOST"])
+    proc.send_signal(signal.SIGINT)
+    out, _ = proc.communicate(timeout=30)
+    lines += out.splitlines()
+    assert proc.returncode == 0, "\n".join(lines)
+    assert "[a] stopping on SIGINT" in lines and "[b] stopping on SIGINT" in lines
+
+
+def test_a_dying_node_stops_the_graph_with_an_error(tmp_path: Path) -> None:
+    path = profiles_file(tmp_path, [("steady", "run", "fail"), ("fragile", "exit3", "fail")])
+    proc = start(path)
+    out, _ = proc.communicate(timeout=60)
+    assert proc.returncode == 1, out
+    assert "fragile died unexpectedly with code 3" in out
+    assert "[steady] stopping on SIGINT" in out
+
+
+def test_a_node_that_ignores_sigint_and_sigterm_is_killed(tmp_path: Path) -> None:
+    path = profiles_file(tmp_path, [("stubborn", "stubborn", "fail"), ("ok", "run", "fail")])
+    proc = start(path)
+    wait_for_lines(proc, ["[stubborn] range", "[ok] range"])
+    proc.send_signal(signal.SIGINT)
+    out, _ = proc.communicate(timeout=60)
+    assert proc.returncode == 2, out  # unclean shutdown is reported, not hidden
+    assert "[stubborn] ignoring SIGINT" in out and "[stubborn] ignoring SIGTERM" in out
+    assert "stubborn did not stop on SIGINT (SIGKILL needed)" in out
+    assert "[ok] stopping on SIGINT" in out
+
+
+def test_a_finishing_node_ends_the_graph_normally(tmp_path: Path) -> None:
+    path = profiles_file(tmp_path, [("server", "run", "fail"), ("job", "exit0", "shutdown")])
+    proc = start(path)
+    out, _ = proc.communicate(timeout=60)
+    assert proc.returncode == 0, out
+    assert "job finished: stopping the graph" in out
+    assert "[server] stopping on SIGINT" in out
+
+
+def test_bad_profile_arguments_are_refused_before_anything_starts(tmp_path: Path) -> None:
+    path = profiles_file(tmp_path, [("a", "run", "fail")])
+    proc = start(path, "nonsense:=1")
+    out, _ = proc.communicate(timeout=30)
+    assert proc.returncode == 1
+    assert "has no argument 'nonsense'" in out and "[a]" not in out
+
+
+def test_print_shows_the_commands_of_the_shipped_field_profile() -> None:
+    out = subprocess.run(
+        [sys.executable, "-m", "rtsins_fusion.launcher", "field", "--print", "--host", "pole"],
+        capture_output=True, text=True, timeout=60, check=True,
+    ).stdout
+    assert "export ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET" in out
+    assert "fusion_node --ros-args -r __node:=fusion_node --params-file" in out
+    assert "rts_driver_node" not in out  # that one runs on the instrument's host
