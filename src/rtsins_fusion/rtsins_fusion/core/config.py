@@ -78,6 +78,8 @@ class FusionConfig:
     def __post_init__(self) -> None:
         self.lever_arm_m = _vec(self.lever_arm_m, "lever_arm_m")
         self.tip_vector_m = _vec(self.tip_vector_m, "tip_vector_m")
+        if self.gravity_m_s2 is not None and not math.isfinite(self.gravity_m_s2):
+            self.gravity_m_s2 = None  # NaN is how ROS parameters spell "use the model"
         if self.model not in MODELS:
             raise ValueError(f"model must be one of {MODELS}, got {self.model!r}")
         for name in (
