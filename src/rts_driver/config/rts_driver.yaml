@@ -29,4 +29,6 @@ rts_driver:
     search_width_rad: 0.6         # PowerSearch window around the last direction
     search_height_rad: 0.4
     publish_unlocked: false       # angles while the lock is out do not point at the prism
+    stamp_source: receive         # "receive" (reply time - transmission - latency) or
+                                  # "clock_model" (fitted instrument time; synchro tracking)
     frame_id: rts

@@ -684,10 +684,6 @@ class EmulatorServer:
             payload = payload[: max(1, len(payload) // 2)]
         t_start = t_rx + reply.work_s + self.model.config.latency_s
         t_end = t_start + self._byte_time_s(len(payload))
-        if reply.truth is not None and self.truth_log is not None:
-            reply.truth["reply_end_unix_s"] = t_end
-            reply.truth["reply_bytes"] = float(len(payload))
-            self._log_truth(reply.truth)
         sent = 0
         chunk = 16
         while sent < len(payload):
@@ -695,7 +691,14 @@ class EmulatorServer:
             _sleep_until(t_start + self._byte_time_s(sent + len(piece)))
             self.link.write(piece)
             sent += len(piece)
+        t_written = time.time()
         self.replies += 1
+        if reply.truth is not None and self.truth_log is not None:
+            reply.truth["reply_end_unix_s"] = t_end
+            # later than planned when this process was descheduled: not the driver's fault
+            reply.truth["reply_written_unix_s"] = t_written
+            reply.truth["reply_bytes"] = float(len(payload))
+            self._log_truth(reply.truth)
 
     def _log_truth(self, row: dict[str, float]) -> None:
         assert self.truth_log is not None

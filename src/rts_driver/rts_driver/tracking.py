@@ -69,6 +69,7 @@ class DriverConfig:
     search_width_rad: float = 0.6
     search_height_rad: float = 0.4
     publish_unlocked: bool = False
+    stamp_source: str = "receive"
     frame_id: str = "rts"
 
     @classmethod
@@ -78,7 +79,16 @@ class DriverConfig:
         unknown = set(values) - known
         if unknown:
             raise ValueError(f"unknown rts_driver parameters: {sorted(unknown)}")
-        return cls(**values)
+        config = cls(**values)
+        if config.connection not in ("serial", "tcp"):
+            raise ValueError(f"connection must be 'serial' or 'tcp', got {config.connection!r}")
+        if config.stamp_source not in ("receive", "clock_model"):
+            raise ValueError(
+                f"stamp_source must be 'receive' or 'clock_model', got {config.stamp_source!r}"
+            )
+        if config.baudrate <= 0 or config.reply_timeout_s <= 0.0 or config.latency_s < 0.0:
+            raise ValueError("baudrate and reply_timeout_s must be > 0, latency_s >= 0")
+        return config
 
     def session_settings(self) -> SessionSettings:
         """The part of the configuration the GeoCOM session needs."""
@@ -466,6 +476,12 @@ class TrackingDriver:
         instrument_s = raw.dist_time_ms / 1000.0 if distance_new else math.nan
         if distance_new and raw.dist_time_ms > 0.0:
             self.clock_model.add(instrument_s, stamp_s)
+            if cfg.stamp_source == "clock_model":
+                # synchro tracking: the distance time is the epoch of the angles too, and the
+                # fitted clock is immune to a late read on the host
+                fitted_s = self.clock_model.host_time(instrument_s)
+                if math.isfinite(fitted_s):
+                    stamp_s = fitted_s
         if distance_new:
             self._last_distance_m = distance_m
         with self._lock:

@@ -1,0 +1,132 @@
+"""Benchmark: the observation rate the driver sustains against the emulator, and its stamp error.
+
+``python -m rts_driver.bench [--duration-s 10] [--baud 115200]`` prints a JSON summary;
+:func:`run` returns it for ``make bench``. The emulator logs the true epoch of every
+measurement; each published observation is matched to its epoch by its Hz value (unique per
+reply) and the stamp error is ``stamp - true epoch``. The driver is told the emulator's latency,
+as a calibrated latency would be in the field.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from rts_driver.driver_harness import DriverRun, driver_config, read_truth, wait_for
+from rts_driver.emulator_process import EmulatorProcess
+
+
+def _stats_ms(errors_s: list[float]) -> dict[str, float]:
+    if not errors_s:
+        return {"n": 0}
+    e_ms = np.asarray(errors_s) * 1e3
+    return {
+        "n": int(e_ms.size),
+        "mean": float(e_ms.mean()),
+        "median": float(np.median(e_ms)),
+        "std": float(e_ms.std()),
+        "p95_abs": float(np.percentile(np.abs(e_ms), 95)),
+        "p99_abs": float(np.percentile(np.abs(e_ms), 99)),
+        "max_abs": float(np.abs(e_ms).max()),
+    }
+
+
+def _one_run(
+    duration_s: float, baud: int, latency_s: float, stamp_source: str, workdir: Path
+) -> dict[str, Any]:
+    truth_path = workdir / f"truth-{stamp_source}.csv"
+    args = ["--baud", str(baud), "--latency-s", str(latency_s), "--truth-log", str(truth_path)]
+    with EmulatorProcess(args) as emu:
+        config = driver_config(
+            emu.port, baudrate=baud, latency_s=latency_s, stamp_source=stamp_source
+        )
+        with DriverRun(config) as run:
+            if not wait_for(lambda: run.published() >= 5, 30.0):
+                raise RuntimeError(f"driver did not start tracking: {run.driver.status()}")
+            n0, t0 = run.published(), time.monotonic()
+            time.sleep(duration_s)
+            n1, t1 = run.published(), time.monotonic()
+            status = run.driver.status()
+    observations = run.snapshot()[n0:n1]
+    truth = {row["hz_rad"]: row for row in read_truth(truth_path)}
+    errors_s, driver_errors_s, emulator_late_s, distance_new = [], [], [], 0
+    for obs in observations:
+        row = truth.get(obs.hz_rad)
+        if row is None:
+            continue
+        late_s = row["reply_written_unix_s"] - row["reply_end_unix_s"]
+        errors_s.append(obs.stamp_s - row["epoch_unix_s"])
+        # a reply the (descheduled) emulator wrote late is a real instrument's timing error
+        # nowhere: take it out to see the driver's own error
+        driver_errors_s.append(obs.stamp_s - row["epoch_unix_s"] - late_s)
+        emulator_late_s.append(late_s)
+        distance_new += obs.distance_new
+    span_s = t1 - t0
+    return {
+        "observations_per_s": (n1 - n0) / span_s,
+        "new_distances_per_s": distance_new / span_s,
+        "matched": len(errors_s),
+        "stamp_error_ms": _stats_ms(errors_s),
+        "stamp_error_without_emulator_lateness_ms": _stats_ms(driver_errors_s),
+        "emulator_write_late_ms": _stats_ms(emulator_late_s),
+        "clock_drift_ppm": status.clock_drift_ppm,
+        "clock_fit_rms_ms": status.clock_residual_rms_s * 1e3,
+        "counts_by_code": {str(k): v for k, v in status.counts_by_code.items()},
+    }
+
+
+def run(duration_s: float = 10.0, baud: int = 115200, latency_s: float = 0.010) -> dict[str, Any]:
+    """Run the driver against the emulator and measure rate and stamp error.
+
+    Parameters
+    ----------
+    duration_s : float
+        Measured tracking time per run, s.
+    baud : int
+        Emulated line rate.
+    latency_s : float
+        Emulator latency, also given to the driver (a calibrated latency).
+
+    Returns
+    -------
+    dict
+        ``observations_per_s`` and ``stamp_error_ms`` (stats of stamp - true epoch, receive-
+        based stamps), ``receive_stamps`` with details (the error without the emulator's own
+        write lateness, how late it wrote), and ``clock_model_stamps``: the same figures for
+        ``stamp_source: clock_model``.
+    """
+    with tempfile.TemporaryDirectory(prefix="rts-bench-") as tmp:
+        receive = _one_run(duration_s, baud, latency_s, "receive", Path(tmp))
+        fitted = _one_run(duration_s, baud, latency_s, "clock_model", Path(tmp))
+    return {
+        "baud": baud,
+        "latency_s": latency_s,
+        "duration_s": duration_s,
+        "observations_per_s": receive["observations_per_s"],
+        "stamp_error_ms": receive["stamp_error_ms"],
+        "receive_stamps": receive,
+        "clock_model_stamps": fitted,
+    }
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point: print the benchmark as JSON."""
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--duration-s", type=float, default=10.0)
+    parser.add_argument("--baud", type=int, default=115200)
+    parser.add_argument("--latency-s", type=float, default=0.010)
+    args = parser.parse_args(argv)
+    result = run(args.duration_s, args.baud, args.latency_s)
+    print(json.dumps(result, indent=2, default=lambda v: None if not math.isfinite(v) else v))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
