@@ -99,3 +99,22 @@ def test_allan_white_noise_recovered_and_file(tmp_path: Path) -> None:
         imu_noise(np.arange(n) / fs, acc, gyr)
     with pytest.raises(am.CalibrationInputError, match="at least"):
         imu_noise(np.arange(1000) / fs, gyr[:1000], gyr[:1000])
+
+
+def test_fusion_parameter_overlay_read_by_fusion(tmp_path: Path) -> None:
+    """The overlay is a parameter file the fusion node reads; mounting convention agrees."""
+    from rtsins_fusion.calibration.leveling import dcm_to_ref
+    from rtsins_fusion.core.frames import euler_to_matrix
+    from rtsins_fusion.fusion_parameters import fusion_config, read_parameters_file
+
+    noise = dict(zip(cf.NOISE_KEYS, (160.0, 0.01, 1.5e-4, 2.5e-3), strict=True))
+    m = np.array([1.2465, -0.8364]) * sim.GON
+    p = cf.write_fusion_parameters(tmp_path / "f.yaml", "test", noise, m, 1.4)
+    params = read_parameters_file(p)
+    cfg = fusion_config(params)
+    assert cfg.accel_noise_m_s2_sqrt_hz == pytest.approx(160e-6 * 9.80665)
+    assert cfg.gyro_bias_instability_rad_s == pytest.approx(2.5e-3 * np.pi / 180)
+    c_pb = euler_to_matrix(*params["mounting_rpy_rad"])
+    assert c_pb == pytest.approx(dcm_to_ref(m[0], m[1]).T, abs=1e-12)  # C_p^b = (C_b^p)^T
+    with pytest.raises(cf.CalibrationFileError, match="pole length"):
+        cf.write_fusion_parameters(tmp_path / "g.yaml", "t", mounting_rad=m)

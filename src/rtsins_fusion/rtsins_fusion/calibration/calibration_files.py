@@ -195,3 +195,49 @@ def read_noise(path: Path) -> dict:
     vals["gyro_white_noise_rad_s_per_sqrt_hz"] = vals[NOISE_KEYS[1]] * deg
     vals["gyro_bias_instability_rad_s"] = vals[NOISE_KEYS[3]] * deg
     return vals
+
+
+def mounting_rpy_for_fusion(mounting_rad: np.ndarray) -> list[float]:
+    """(roll, pitch, yaw) of C_p^b as the fusion's ``mounting_rpy_rad`` expects.
+
+    C-eq 7 gives C_b^p(phi_pb, theta_pb) = C2(theta)^T C1(phi)^T, so C_p^b = C1(phi) C2(theta);
+    the fusion builds C_p^b = Rz(yaw) Ry(pitch) Rx(roll) (``core.frames.euler_to_matrix``).
+    """
+    from rtsins_fusion.calibration.leveling import c1, c2
+    from rtsins_fusion.core.frames import matrix_to_euler
+
+    c_pb = c1(mounting_rad[0]) @ c2(mounting_rad[1])
+    return [float(v) for v in matrix_to_euler(c_pb)]
+
+
+def write_fusion_parameters(
+    path: Path, source: str, noise: dict | None = None,
+    mounting_rad: np.ndarray | None = None, pole_length_m: float | None = None,
+) -> Path:
+    """Overlay for the fusion node's parameter file (``/**: ros__parameters``).
+
+    Holds only parameters the fusion reads (``rtsins_fusion.fusion_parameters``): the four
+    F-Table 1 noise values in SI and/or ``mounting_rpy_rad`` and ``pole_length_m``. Pass it
+    after config/fusion.yaml so these values win. Provenance goes into comments.
+    """
+    params: dict = {}
+    if noise is not None:
+        g0, deg = 9.80665, np.pi / 180.0
+        params["accel_noise_m_s2_sqrt_hz"] = float(noise[NOISE_KEYS[0]] * 1e-6 * g0)
+        params["gyro_noise_rad_s_sqrt_hz"] = float(noise[NOISE_KEYS[1]] * deg)
+        params["accel_bias_instability_m_s2"] = float(noise[NOISE_KEYS[2]])
+        params["gyro_bias_instability_rad_s"] = float(noise[NOISE_KEYS[3]] * deg)
+    if mounting_rad is not None:
+        if pole_length_m is None or pole_length_m <= 0:
+            raise CalibrationFileError("a mounting needs the pole length (prism to tip) > 0")
+        params["mounting_rpy_rad"] = mounting_rpy_for_fusion(np.asarray(mounting_rad))
+        params["pole_length_m"] = float(pole_length_m)
+    if not params:
+        raise CalibrationFileError("nothing to write: give noise values and/or a mounting")
+    head = (f"# fusion parameters from smartpole-calibrate, {now_iso()}\n"
+            f"# source: {source}\n")
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(head + yaml.safe_dump({"/**": {"ros__parameters": params}},
+                                          sort_keys=False))
+    return path

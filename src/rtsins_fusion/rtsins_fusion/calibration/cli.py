@@ -123,6 +123,10 @@ def cmd_mounting(args: argparse.Namespace) -> int:
     out = Path(args.out)
     cf.write_mounting(out, res.mounting_rad, res.cov_rad2, res.test.to_dict(), args.pole_length,
                       calib["model"], f"{rec.source}; {args.calibration}")
+    fusion = out.with_name(out.stem + "_fusion_params.yaml")
+    cf.write_fusion_parameters(fusion, f"{rec.source}; {args.calibration}",
+                               mounting_rad=res.mounting_rad, pole_length_m=args.pole_length)
+    print(f"wrote {fusion} (overlay for the fusion node's parameter file)")
     plots.plot_mounting(res, out.with_suffix(".png"))
     print(f"wrote {out} and {out.with_suffix('.png')}")
     return 0
@@ -145,7 +149,9 @@ def cmd_noise(args: argparse.Namespace) -> int:
                                             "duration_s": det["duration_s"],
                                             "minimum_reached": det["minimum_reached"]})
     plots.plot_allan(det["curves"], out.with_suffix(".png"))
-    print(f"wrote {out} and {out.with_suffix('.png')}")
+    fusion = out.with_name(out.stem + "_fusion_params.yaml")
+    cf.write_fusion_parameters(fusion, rec.source, noise=vals)
+    print(f"wrote {out}, {fusion} (overlay for the fusion node) and {out.with_suffix('.png')}")
     return 0
 
 

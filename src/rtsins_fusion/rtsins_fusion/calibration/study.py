@@ -255,6 +255,10 @@ def write_example_files(results: dict, out_dir: Path) -> None:
     cf.write_mounting(out_dir / "mounting_M2.yaml", m.mounting_rad, m.cov_rad2,
                       m.test.to_dict(), m.pole_length_m, "I2",
                       "simulation: truth C-Table 6 M2, 40 positions, 2.20 m pole")
+    cf.write_fusion_parameters(out_dir / "fusion_params_overlay.yaml",
+                               "simulation: Allan study noise, M2 mounting",
+                               noise=results["noise"]["values"], mounting_rad=m.mounting_rad,
+                               pole_length_m=m.pole_length_m)
 
 
 def _fmt(v: float, nd: int = 1) -> str:
