@@ -822,6 +822,8 @@ def main(argv: list[str] | None = None) -> int:
             if path is not None:
                 with contextlib.suppress(OSError):
                     path.unlink()
+        with contextlib.suppress(OSError):
+            workdir.rmdir()  # only when empty: links the caller placed elsewhere stay
         if truth is not None:
             truth.close()
     return 0

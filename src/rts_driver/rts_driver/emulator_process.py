@@ -53,6 +53,7 @@ class EmulatorProcess:
             line = self.proc.stdout.readline()
             if not line:
                 err = self.proc.stderr.read() if self.proc.stderr else ""
+                self.stop()
                 raise RuntimeError(f"ts16-emulator did not start: {err.strip()}")
             lines.append(line.strip())
         self.port = lines[0]

@@ -5,7 +5,9 @@ from __future__ import annotations
 import math
 import re
 from collections.abc import Callable
+from pathlib import Path
 
+import pytest
 from geocompy.communication import open_serial, open_socket
 from geocompy.geo import GeoCom
 from geocompy.geo.gcdata import ATRLock, EDMModeV2, Measurement, Prism
@@ -93,3 +95,30 @@ def test_control_interface(emulator_factory: Callable[..., EmulatorProcess]) -> 
         codes = [tps.tmc.get_complete_measurement(0.1).error for _ in range(4)]
     assert codes[:3] == [GeoComCode.TMC_BUSY] * 3
     assert codes[3] == GeoComCode.TMC_ANGLE_OK  # no DoMeasure was sent
+
+
+def test_faults_scheduled_on_the_command_line(
+    emulator_factory: Callable[..., EmulatorProcess],
+) -> None:
+    emu = emulator_factory("--fault", "busy:2@0", "--fault", "angle_only:1@0")
+    with open_serial(emu.port, speed=115200, timeout=3) as conn:
+        tps = GeoCom(conn)
+        tps.aus.switch_user_atr(True)
+        tps.aus.switch_user_lock(True)
+        tps.aut.fine_adjust(0.05, 0.05)
+        tps.aut.lock_in()
+        tps.tmc.do_measurement(Measurement.DISTANCE)
+        codes = [tps.tmc.get_complete_measurement(0.1).error for _ in range(4)]
+    assert codes[:3] == [
+        GeoComCode.TMC_BUSY,
+        GeoComCode.TMC_BUSY,
+        GeoComCode.TMC_ANGLE_OK,
+    ]
+    assert codes[3] in (GeoComCode.OK, GeoComCode.TMC_ACCURACY_GUARANTEE)
+
+
+def test_bad_motion_file_is_a_clear_error(tmp_path: Path) -> None:
+    bad = tmp_path / "rts_motion.csv"
+    bad.write_text("t,x,y,z\n0,1,2,3\n")
+    with pytest.raises(RuntimeError, match="header must start with t_s,x_m,y_m,z_m"):
+        EmulatorProcess(["--motion", str(bad)]).start()

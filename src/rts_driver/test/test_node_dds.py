@@ -9,6 +9,7 @@ import subprocess
 import sys
 import time
 from collections.abc import Callable
+from pathlib import Path
 
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
@@ -17,6 +18,8 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 
 from rts_driver.emulator_process import EmulatorProcess
 from rtsins_msgs.msg import RtsObservation
+
+CONFIG = Path(__file__).resolve().parents[1] / "config" / "rts_driver.yaml"
 
 
 def test_node_publishes_observations_and_diagnostics(
@@ -29,6 +32,8 @@ def test_node_publishes_observations_and_diagnostics(
             "-m",
             "rts_driver.node",
             "--ros-args",
+            "--params-file",
+            str(CONFIG),
             "-p",
             f"port:={emu.port}",
             "-p",
