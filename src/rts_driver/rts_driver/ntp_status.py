@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import ctypes
 import ctypes.util
+import functools
 from dataclasses import dataclass
 
 STA_UNSYNC = 0x0040
@@ -67,10 +68,15 @@ class NtpStatus:
     error: str = ""
 
 
+@functools.cache
+def _libc() -> ctypes.CDLL:
+    return ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6", use_errno=True)
+
+
 def read_ntp_status() -> NtpStatus:
     """Read the kernel's clock discipline state; never raises."""
     try:
-        libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6", use_errno=True)
+        libc = _libc()
         timex = _Timex()
         timex.modes = 0
         state = libc.adjtimex(ctypes.byref(timex))
