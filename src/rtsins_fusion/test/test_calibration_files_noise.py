@@ -118,3 +118,10 @@ def test_fusion_parameter_overlay_read_by_fusion(tmp_path: Path) -> None:
     assert c_pb == pytest.approx(dcm_to_ref(m[0], m[1]).T, abs=1e-12)  # C_p^b = (C_b^p)^T
     with pytest.raises(cf.CalibrationFileError, match="pole length"):
         cf.write_fusion_parameters(tmp_path / "g.yaml", "t", mounting_rad=m)
+
+
+def test_param_frame_conversion_matches_matrix_conversion() -> None:
+    p = sim.PAPER_I2_24
+    b, m = cf.frd_to_flu(p[:3], am.correction_matrix(p))
+    q = cf.params_flu_to_frd(p)  # the map is its own inverse
+    assert q[:3] == pytest.approx(b) and am.correction_matrix(q) == pytest.approx(m)

@@ -58,6 +58,17 @@ def frd_to_flu(bias_m_s2: np.ndarray, matrix: np.ndarray) -> tuple[np.ndarray, n
     return FLU @ np.asarray(bias_m_s2), FLU @ np.asarray(matrix) @ FLU
 
 
+def params_flu_to_frd(p9: np.ndarray) -> np.ndarray:
+    """The 9 triad parameters (C-eq 5) of FLU axes expressed on FRD axes (and back).
+
+    With F = diag(1, -1, -1): b -> F b, scales unchanged, F T F flips alpha_zy and alpha_yz.
+    """
+    p = np.asarray(p9, dtype=float).copy()
+    p[1:3] *= -1.0
+    p[7:9] *= -1.0
+    return p
+
+
 def accel_calibration_dict(
     cal: AccelCalibration, source: str, frame_of_data: str = "imu_link", date: str | None = None,
 ) -> dict:

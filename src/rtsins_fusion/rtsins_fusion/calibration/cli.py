@@ -206,12 +206,19 @@ def cmd_sensitivity(args: argparse.Namespace) -> int:
         sig = np.zeros(9)
         sig[: len(d["sigmas"])] = list(d["sigmas"].values())
         sig[sig == 0] = 1e-12  # parameters the model does not estimate: fixed
+        if d.get("frame_of_parameters", "imu_link") == "imu_link":
+            p9 = cf.params_flu_to_frd(p9)  # leveling (C-eq 6) works on FRD axes
     else:
         sig = sim.PAPER_I2_24_SIGMA.copy()
     sig_f = args.sigma_sample_mm_s2 * 1e-3 / np.sqrt(args.samples)
+    if args.mounting:
+        md = cf.read_mounting(Path(args.mounting))
+        mount = md["mounting_rad"]
+        mount_sig = np.array([md["sigmas"]["phi_pb_rad"], md["sigmas"]["theta_pb_rad"]])
+    else:
+        mount, mount_sig = sim.PAPER_MOUNTING_M2_RAD, sim.PAPER_MOUNTING_M2_SIGMA_RAD
     lev = leveling_sensitivity(p9, sig, sig_f, args.g, n_base=args.n)
-    pole = pole_sensitivity(p9, sig, sig_f, args.g, sim.PAPER_MOUNTING_M2_RAD,
-                            sim.PAPER_MOUNTING_M2_SIGMA_RAD, args.sigma_yaw_gon * GON,
+    pole = pole_sensitivity(p9, sig, sig_f, args.g, mount, mount_sig, args.sigma_yaw_gon * GON,
                             args.pole_length, n_base=args.n)
     for res in (lev, pole):
         print("class output " + " ".join(f"{n:>8s}" for n in res.inputs))
@@ -291,6 +298,7 @@ def build_parser() -> argparse.ArgumentParser:
             d.add_argument("--g", type=float, default=am.G_VIENNA_M_S2)
             d.add_argument("--pole-length", type=float, default=1.40)
             d.add_argument("--sigma-yaw-gon", type=float, default=0.4)
+            d.add_argument("--mounting", help="mounting YAML (default: the paper's M2)")
     s = sub.add_parser("simulate", help="write a simulated calibration bag")
     s.add_argument("out")
     s.add_argument("--scheme", default="24", choices=ps.SCHEME_NAMES)
