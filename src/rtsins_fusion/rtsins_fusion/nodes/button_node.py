@@ -29,7 +29,7 @@ from std_msgs.msg import Bool
 from rtsins_fusion.button.button_logic import Press, PressClassifier, PressConfig, PressKind
 from rtsins_fusion.button.gpiod_line import GpiodButtonLine
 from rtsins_fusion.graph_topics import BUTTON_TOPIC, DIAGNOSTICS_TOPIC
-from rtsins_fusion.nodes.node_runner import run_node
+from rtsins_fusion.nodes.single_threaded_runner import run_single_threaded
 from rtsins_msgs.msg import ButtonEvent
 
 BACKENDS = ("gpiod", "sim")
@@ -164,7 +164,7 @@ class ButtonNode(Node):
 
 def main(args: list[str] | None = None) -> int:
     """Run the button node until Ctrl-C or SIGTERM."""
-    return run_node(ButtonNode, args)
+    return run_single_threaded(ButtonNode, args)
 
 
 if __name__ == "__main__":

@@ -45,7 +45,7 @@ from rtsins_fusion.measurement.tip_sample import (
     pole_tilt_rad,
     sample_problem,
 )
-from rtsins_fusion.nodes.node_runner import run_node
+from rtsins_fusion.nodes.single_threaded_runner import run_single_threaded
 from rtsins_msgs.msg import ButtonEvent, FilterStatus, MeasuredPoint
 from rtsins_msgs.srv import MeasurePoint, SetPath
 
@@ -397,7 +397,7 @@ def make_node() -> MeasurementNode:
 
 def main(args: list[str] | None = None) -> int:
     """Run the measurement node until Ctrl-C or SIGTERM."""
-    return run_node(make_node, args)
+    return run_single_threaded(make_node, args)
 
 
 if __name__ == "__main__":
