@@ -1,0 +1,110 @@
+"""The fusion node in the real graph: a simulated bag replayed through smartpole-launch (replay,
+fusion node, recorder as processes over DDS) aligns, tracks the tip, and agrees with
+smartpole-offline on the same bag to 1e-6 m."""
+
+from __future__ import annotations
+
+import math
+import os
+import random
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from rtsins_fusion.bagio.input_bag import write_simulated_bag
+from rtsins_fusion.bagio.reading import read_topics
+from rtsins_fusion.core.simulation import Scenario
+from rtsins_fusion.fusion_parameters import read_parameters_file
+from rtsins_fusion.graph_profile import resolve_file
+from rtsins_fusion.nodes.conversions import stamp_to_ns
+from rtsins_fusion.offline import process_bag
+
+DURATION_S = 12.0  # static start, then the first eight: aligned after about 4.5 s
+
+
+def domain_env() -> dict[str, str]:
+    return dict(os.environ, ROS_DOMAIN_ID=str(random.randint(120, 230)),
+                ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+
+
+def write_test_params(tmp_path: Path) -> Path:
+    """The shipped fusion.yaml with the simulation's gravity."""
+    params = read_parameters_file(resolve_file("pkg://rtsins_fusion/config/fusion.yaml"))
+    params["gravity_m_s2"] = Scenario().gravity_m_s2
+    path = tmp_path / "fusion_test.yaml"
+    path.write_text(yaml.safe_dump({"/**": {"ros__parameters": params}}))
+    return path
+
+
+def launch_replay(bag: Path, params: Path, record: Path, *extra: str) -> str:
+    proc = subprocess.run(
+        [sys.executable, "-m", "rtsins_fusion.launcher", "replay", f"bag:={bag}",
+         f"fusion_params:={params}", "record:=true", f"record_path:={record}",
+         "subscribers:=2", *extra],
+        capture_output=True, text=True, timeout=180, env=domain_env(),
+    )
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    return proc.stdout
+
+
+@pytest.fixture(scope="module")
+def run(tmp_path_factory: pytest.TempPathFactory) -> dict:
+    tmp = tmp_path_factory.mktemp("fusion_graph")
+    bag = tmp / "input"
+    write_simulated_bag(bag, duration_s=DURATION_S)
+    params = write_test_params(tmp)
+    log = launch_replay(bag, params, tmp / "live")
+    offline = process_bag(bag, tmp / "offline", read_parameters_file(params), progress=False)
+    return {"log": log, "live": tmp / "live", "offline": offline,
+            "offline_bag": tmp / "offline" / "fusion_bag"}
+
+
+def by_stamp(bag: Path, topic: str) -> dict[int, object]:
+    return {stamp_to_ns(m.header.stamp): m for _, m in read_topics(bag, [topic])[topic]}
+
+
+def test_live_replay_aligns_and_finds_the_ground_point(run: dict) -> None:
+    assert "READY: aligned" in run["log"]
+    status = [m for _, m in read_topics(run["live"], ["/fusion/status"])["/fusion/status"]]
+    phases = [s.phase for s in status]
+    assert phases[0] in ("waiting", "leveling") and phases[-1] == "tracking", set(phases)
+    assert status[-1].ready and status[-1].rejected_inputs == 0
+    # the paper's ground point (20.0, 7.5, 1.8) m in the l-frame is (20.0, -7.5, -1.8) in rts_enu
+    tips = by_stamp(run["live"], "/fusion/tip")
+    last = tips[max(tips)].point
+    truth = np.array([20.0, -7.5, -1.8])
+    assert np.linalg.norm(np.array([last.x, last.y, last.z]) - truth) < 0.01
+    odom = by_stamp(run["live"], "/fusion/odometry")
+    msg = odom[max(odom)]
+    assert (msg.header.frame_id, msg.child_frame_id) == ("rts_enu", "base_link")
+    cov = np.asarray(msg.pose.covariance).reshape(6, 6)
+    assert np.all(np.diag(cov) > 0) and np.allclose(cov, cov.T)
+    # diagnostics told the alignment state and the input rates
+    diags = read_topics(run["live"], ["/diagnostics"])["/diagnostics"]
+    names = {s.name for _, d in diags for s in d.status}
+    assert {"fusion_node: alignment", "fusion_node: inputs", "fusion_node: buffer",
+            "fusion_node: rejected inputs"} <= names
+
+
+def test_live_replay_and_offline_agree(run: dict) -> None:
+    live = by_stamp(run["live"], "/fusion/tip")
+    offline = by_stamp(run["offline_bag"], "/fusion/tip")
+    assert len(live) > 300
+    # offline also flushes the reorder buffer at the end of the bag; live stops before that
+    expected = {t for t in offline if t <= max(live)}
+    assert set(live) == expected, (
+        f"{len(set(live) - expected)} outputs only live, {len(expected - set(live))} only offline")
+    worst = max(math.dist((live[t].point.x, live[t].point.y, live[t].point.z),
+                          (offline[t].point.x, offline[t].point.y, offline[t].point.z))
+                for t in live)
+    assert worst < 1e-6, f"tip differs by up to {worst} m"
+    live_cov = by_stamp(run["live"], "/fusion/tip_covariance")
+    off_cov = by_stamp(run["offline_bag"], "/fusion/tip_covariance")
+    t = max(live_cov)
+    np.testing.assert_allclose(live_cov[t].pose.covariance, off_cov[t].pose.covariance,
+                               rtol=1e-9, atol=1e-15)
+    assert run["offline"].rejected.get("imu_stale", 0) == 0
