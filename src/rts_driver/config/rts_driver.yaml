@@ -31,4 +31,6 @@ rts_driver:
     publish_unlocked: false       # angles while the lock is out do not point at the prism
     stamp_source: receive         # "receive" (reply time - transmission - latency) or
                                   # "clock_model" (fitted instrument time; synchro tracking)
+    request_to_epoch_s: .nan      # calibrated request-end to epoch time; .nan: not used.
+                                  # When set, stamp = min(reply-based, request-based)
     frame_id: rts

@@ -39,14 +39,17 @@ def _stats_ms(errors_s: list[float]) -> dict[str, float]:
 
 
 def _one_run(
-    duration_s: float, baud: int, latency_s: float, stamp_source: str, workdir: Path
+    duration_s: float,
+    baud: int,
+    latency_s: float,
+    workdir: Path,
+    name: str,
+    **driver_overrides: Any,
 ) -> dict[str, Any]:
-    truth_path = workdir / f"truth-{stamp_source}.csv"
+    truth_path = workdir / f"truth-{name}.csv"
     args = ["--baud", str(baud), "--latency-s", str(latency_s), "--truth-log", str(truth_path)]
     with EmulatorProcess(args) as emu:
-        config = driver_config(
-            emu.port, baudrate=baud, latency_s=latency_s, stamp_source=stamp_source
-        )
+        config = driver_config(emu.port, baudrate=baud, latency_s=latency_s, **driver_overrides)
         with DriverRun(config) as run:
             if not wait_for(lambda: run.published() >= 5, 30.0):
                 raise RuntimeError(f"driver did not start tracking: {run.driver.status()}")
@@ -74,7 +77,10 @@ def _one_run(
         "new_distances_per_s": distance_new / span_s,
         "matched": len(errors_s),
         "stamp_error_ms": _stats_ms(errors_s),
-        "stamp_error_without_emulator_lateness_ms": _stats_ms(driver_errors_s),
+        # only meaningful for reply-side stamps: a late emulator write delays those alone
+        "stamp_error_without_emulator_lateness_ms": (
+            _stats_ms(driver_errors_s) if not driver_overrides else None
+        ),
         "emulator_write_late_ms": _stats_ms(emulator_late_s),
         "clock_drift_ppm": status.clock_drift_ppm,
         "clock_fit_rms_ms": status.clock_residual_rms_s * 1e3,
@@ -99,12 +105,19 @@ def run(duration_s: float = 10.0, baud: int = 115200, latency_s: float = 0.010) 
     dict
         ``observations_per_s`` and ``stamp_error_ms`` (stats of stamp - true epoch, receive-
         based stamps), ``receive_stamps`` with details (the error without the emulator's own
-        write lateness, how late it wrote), and ``clock_model_stamps``: the same figures for
-        ``stamp_source: clock_model``.
+        write lateness, how late it wrote), ``request_bounded_stamps`` (with
+        ``request_to_epoch_s = 0``) and ``clock_model_stamps`` (``stamp_source: clock_model``):
+        the same figures for the other stamping options.
     """
     with tempfile.TemporaryDirectory(prefix="rts-bench-") as tmp:
-        receive = _one_run(duration_s, baud, latency_s, "receive", Path(tmp))
-        fitted = _one_run(duration_s, baud, latency_s, "clock_model", Path(tmp))
+        receive = _one_run(duration_s, baud, latency_s, Path(tmp), "receive")
+        # the emulator measures as soon as the request is in: request_to_epoch_s = 0
+        bounded = _one_run(
+            duration_s, baud, latency_s, Path(tmp), "bounded", request_to_epoch_s=0.0
+        )
+        fitted = _one_run(
+            duration_s, baud, latency_s, Path(tmp), "clock_model", stamp_source="clock_model"
+        )
     return {
         "baud": baud,
         "latency_s": latency_s,
@@ -112,6 +125,7 @@ def run(duration_s: float = 10.0, baud: int = 115200, latency_s: float = 0.010) 
         "observations_per_s": receive["observations_per_s"],
         "stamp_error_ms": receive["stamp_error_ms"],
         "receive_stamps": receive,
+        "request_bounded_stamps": bounded,
         "clock_model_stamps": fitted,
     }
 

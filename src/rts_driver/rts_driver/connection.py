@@ -24,10 +24,16 @@ Clock = Callable[[], float]
 
 @dataclass
 class ReceiveRecord:
-    """The last reply: host time of its last byte (s, CLOCK_REALTIME) and its size in bytes."""
+    """The last exchange: host times (s, CLOCK_REALTIME) and sizes (bytes, with terminator).
+
+    ``send_time_s`` is taken after the request was handed to the OS, ``receive_time_s`` after
+    the reply's last byte was read; both can only be late, never early.
+    """
 
     receive_time_s: float = float("nan")
     n_bytes: int = 0
+    send_time_s: float = float("nan")
+    request_bytes: int = 0
 
 
 class StampedSerialConnection(SerialConnection):
@@ -48,8 +54,13 @@ class StampedSerialConnection(SerialConnection):
         self.port_error: BaseException | None = None
 
     def send_binary(self, data: bytes) -> None:
+        self.last = ReceiveRecord()
         try:
             super().send_binary(data)
+            self.last.send_time_s = self.clock()
+            self.last.request_bytes = len(data) + (
+                0 if data.endswith(self.eombytes) else len(self.eombytes)
+            )
         except TimeoutError:
             raise
         except (serial.SerialException, OSError) as exc:
@@ -64,7 +75,8 @@ class StampedSerialConnection(SerialConnection):
         except (serial.SerialException, OSError) as exc:
             self.port_error = exc
             raise ConnectionError(f"serial read failed: {exc}") from exc
-        self.last = ReceiveRecord(self.clock(), len(answer) + len(self.eoabytes))
+        self.last.receive_time_s = self.clock()
+        self.last.n_bytes = len(answer) + len(self.eoabytes)
         return answer
 
     def exchange(self, cmd: str) -> str:
@@ -114,8 +126,13 @@ class StampedSocketConnection(SocketConnection):
         return super()._receive_chunked()
 
     def send_binary(self, data: bytes) -> None:
+        self.last = ReceiveRecord()
         try:
             super().send_binary(data)
+            self.last.send_time_s = self.clock()
+            self.last.request_bytes = len(data) + (
+                0 if data.endswith(self.eombytes) else len(self.eombytes)
+            )
         except ConnectionError as exc:
             self.port_error = exc
             raise
@@ -128,7 +145,8 @@ class StampedSocketConnection(SocketConnection):
         except ConnectionError as exc:
             self.port_error = exc
             raise
-        self.last = ReceiveRecord(self.clock(), len(answer) + len(self.eoabytes))
+        self.last.receive_time_s = self.clock()
+        self.last.n_bytes = len(answer) + len(self.eoabytes)
         return answer
 
     def exchange(self, cmd: str) -> str:

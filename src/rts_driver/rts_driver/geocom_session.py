@@ -76,6 +76,8 @@ class RawMeasurement:
         Host time of the reply's last byte, s.
     reply_bytes : int
         Size of the reply with terminator (transmission time).
+    send_time_s, request_bytes : float, int
+        Host time the request was handed to the OS, and its size with terminator.
     port_lost : bool
         The port itself failed (hang-up, I/O error, peer closed).
     """
@@ -87,6 +89,8 @@ class RawMeasurement:
     dist_time_ms: float = math.nan
     receive_time_s: float = math.nan
     reply_bytes: int = 0
+    send_time_s: float = math.nan
+    request_bytes: int = 0
     port_lost: bool = False
 
 
@@ -311,7 +315,6 @@ class GeoComSession:
     def measure(self) -> RawMeasurement:
         """One measurement poll (TMC_GetFullMeas, or TMC_GetSimpleMea where that is missing)."""
         tps, s = self.tps, self.settings
-        self.conn.last.n_bytes = 0
         if self.use_full_meas:
             resp = self._call(tps.tmc.get_complete_measurement, s.edm_wait_s, Inclination.AUTO)
             code = response_code(resp)
@@ -321,10 +324,13 @@ class GeoComSession:
         if not self.use_full_meas:
             resp = self._call(tps.tmc.get_simple_measurement, s.edm_wait_s, Inclination.AUTO)
             code = response_code(resp)
+        last = self.conn.last
         raw = RawMeasurement(
             return_code=code,
-            receive_time_s=self.conn.last.receive_time_s,
-            reply_bytes=self.conn.last.n_bytes,
+            receive_time_s=last.receive_time_s,
+            reply_bytes=last.n_bytes,
+            send_time_s=last.send_time_s,
+            request_bytes=last.request_bytes,
             port_lost=self.port_lost,
         )
         params = resp.params

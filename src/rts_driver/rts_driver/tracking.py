@@ -70,6 +70,7 @@ class DriverConfig:
     search_height_rad: float = 0.4
     publish_unlocked: bool = False
     stamp_source: str = "receive"
+    request_to_epoch_s: float = math.nan
     frame_id: str = "rts"
 
     @classmethod
@@ -467,12 +468,17 @@ class TrackingDriver:
             self._last_dist_key = key
             if not distance_new:
                 self._count("duplicates")
-        transmission_s = (
-            raw.reply_bytes * cfg.bits_per_byte / cfg.baudrate
+        byte_s = (
+            cfg.bits_per_byte / cfg.baudrate
             if cfg.connection == "serial" and cfg.baudrate > 0
             else 0.0
         )
-        stamp_s = raw.receive_time_s - transmission_s - cfg.latency_s
+        stamp_s = raw.receive_time_s - raw.reply_bytes * byte_s - cfg.latency_s
+        if math.isfinite(cfg.request_to_epoch_s) and math.isfinite(raw.send_time_s):
+            # the same epoch seen from the request side; both estimates are only ever late
+            # (a descheduled reader or writer), so the earlier one is the better one
+            from_request_s = raw.send_time_s + raw.request_bytes * byte_s + cfg.request_to_epoch_s
+            stamp_s = min(stamp_s, from_request_s)
         instrument_s = raw.dist_time_ms / 1000.0 if distance_new else math.nan
         if distance_new and raw.dist_time_ms > 0.0:
             self.clock_model.add(instrument_s, stamp_s)
