@@ -140,3 +140,15 @@ def test_config_roundtrip_and_bad_config():
         FusionConfig(model="polar")
     with pytest.raises(ValueError):
         FusionConfig(lever_arm_m=(0.0, math.nan, 0.0))
+
+
+def test_imu_gap_is_counted_and_restarts_the_alignment(sim):
+    pl = FusionPipeline(sim.scenario.fusion_config())
+    gap = (7.0, 7.3)
+    imu = [s for s in sim.imu if not gap[0] < s.t_s < gap[1]]
+    out = _feed(pl, dataclasses.replace(sim, imu=imu))
+    assert pl.rejected["imu_gap"] == 1
+    after = [o for o in out if o.t_s > gap[1]]
+    # the filter restarted: it levels again (the pole moves, so it waits) and never
+    # reports a solution bridged over the gap
+    assert after[0].phase == "waiting" and not after[0].ready

@@ -102,6 +102,9 @@ class BatchEKF:
         self.omega_ie_l = None if omega_ie_l is None else np.asarray(omega_ie_l, dtype=float)
         self._q_diag = noise.q_diag()
         self._diag = np.arange(N_STATES)
+        # preallocated system matrix of the single-filter fast path (F-eq 5)
+        self._F = np.zeros((N_STATES, N_STATES))
+        self._F[POS, VEL] = np.eye(3)
         # bias-corrected rate of the last prediction (GNSS velocity model, F-eq 11)
         self.omega_b = np.zeros((n, 3))
 
@@ -152,8 +155,11 @@ class BatchEKF:
             raise FilterInputError(f"prediction interval must be positive and finite: {dt_s!r}")
         gyro = np.broadcast_to(np.asarray(gyro_rad_s, dtype=float), (self.n, 3))
         accel = np.broadcast_to(np.asarray(accel_m_s2, dtype=float), (self.n, 3))
-        if not (np.all(np.isfinite(gyro)) and np.all(np.isfinite(accel))):
+        if not (np.isfinite(gyro).all() and np.isfinite(accel).all()):
             raise FilterInputError("IMU sample is not finite")
+        if self.n == 1 and self.omega_ie_l is None:
+            self._predict_one(gyro[0].tolist(), accel[0].tolist(), dt_s)
+            return
         omega = gyro - self.bg
         f_b = accel - self.ba
         C0 = self.C
@@ -168,6 +174,67 @@ class BatchEKF:
         P[:, self._diag, self._diag] += self._q_diag * dt_s
         self.P = P
         self.t_s += dt_s
+
+    def _predict_one(self, gyro: list[float], accel: list[float], dt: float) -> None:
+        """The same step as the batched path for N = 1, in plain floats (the hot path).
+
+        3-vectors and 3x3 products in Python floats, the covariance with two 15x15 products
+        into a preallocated F: ``T P T^T = TP + dt (TP) F^T`` with ``TP = P + dt F P``.
+        """
+        bg = self.bg[0].tolist()
+        ba = self.ba[0].tolist()
+        wx, wy, wz = gyro[0] - bg[0], gyro[1] - bg[1], gyro[2] - bg[2]
+        fx, fy, fz = accel[0] - ba[0], accel[1] - ba[1], accel[2] - ba[2]
+        # Rodrigues: Exp([w dt]x) = I + a K + b K^2, K^2 = u u^T - th2 I
+        ux, uy, uz = wx * dt, wy * dt, wz * dt
+        th2 = ux * ux + uy * uy + uz * uz
+        if th2 < 1e-12:
+            a, b = 1.0 - th2 / 6.0, 0.5 - th2 / 24.0
+        else:
+            th = math.sqrt(th2)
+            a, b = math.sin(th) / th, (1.0 - math.cos(th)) / th2
+        d = 1.0 - b * th2
+        e00, e11, e22 = d + b * ux * ux, d + b * uy * uy, d + b * uz * uz
+        bxy, bxz, byz = b * ux * uy, b * ux * uz, b * uy * uz
+        e01, e10 = bxy - a * uz, bxy + a * uz
+        e02, e20 = bxz + a * uy, bxz - a * uy
+        e12, e21 = byz - a * ux, byz + a * ux
+        (c00, c01, c02), (c10, c11, c12), (c20, c21, c22) = self.C[0].tolist()
+        n00 = c00 * e00 + c01 * e10 + c02 * e20
+        n01 = c00 * e01 + c01 * e11 + c02 * e21
+        n02 = c00 * e02 + c01 * e12 + c02 * e22
+        n10 = c10 * e00 + c11 * e10 + c12 * e20
+        n11 = c10 * e01 + c11 * e11 + c12 * e21
+        n12 = c10 * e02 + c11 * e12 + c12 * e22
+        n20 = c20 * e00 + c21 * e10 + c22 * e20
+        n21 = c20 * e01 + c21 * e11 + c22 * e21
+        n22 = c20 * e02 + c21 * e12 + c22 * e22
+        # F-eq 2: the mean attitude rotates the specific force
+        lx = 0.5 * ((c00 + n00) * fx + (c01 + n01) * fy + (c02 + n02) * fz)
+        ly = 0.5 * ((c10 + n10) * fx + (c11 + n11) * fy + (c12 + n12) * fz)
+        lz = 0.5 * ((c20 + n20) * fx + (c21 + n21) * fy + (c22 + n22) * fz)
+        gx, gy, gz = self.g_l.tolist()
+        vx, vy, vz = self.v[0].tolist()
+        nvx, nvy, nvz = vx + dt * (lx + gx), vy + dt * (ly + gy), vz + dt * (lz + gz)
+        rx, ry, rz = self.r[0].tolist()
+        h = 0.5 * dt
+        C_old = self.C[0].copy()
+        self.C[0] = ((n00, n01, n02), (n10, n11, n12), (n20, n21, n22))
+        self.v[0] = (nvx, nvy, nvz)
+        self.r[0] = (rx + h * (vx + nvx), ry + h * (vy + nvy), rz + h * (vz + nvz))
+        self.omega_b[0] = (wx, wy, wz)
+        F = self._F
+        F[ATT, BG] = -C_old
+        F[VEL, BA] = -C_old
+        F[VEL, ATT] = ((0.0, lz, -ly), (-lz, 0.0, lx), (ly, -lx, 0.0))  # -[f_l]x
+        P = self.P[0]
+        TP = P + dt * (F @ P)
+        Pn = TP + dt * (TP @ F.T)
+        Pn += Pn.T
+        Pn *= 0.5
+        Pn[self._diag, self._diag] += self._q_diag * dt
+        self.P[0] = Pn
+        self.t_s += dt
 
     # ------------------------------------------------------------------ update
     def innovation_covariance(

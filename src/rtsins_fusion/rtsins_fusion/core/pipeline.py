@@ -184,13 +184,13 @@ class FusionPipeline:
             self.rejected["imu_nonpositive_interval"] += 1
             return out
         self._last_imu_t = s.t_s
-        self._static.add(s.t_s, s.gyro_rad_s, s.accel_m_s2)
         if last is not None and s.t_s - last > self.config.max_imu_gap_s:
             self.rejected["imu_gap"] += 1
             if self._ekf is not None:
                 # the inertial solution cannot bridge the gap: start the alignment again
                 self._restart()
         if self._ekf is None:
+            self._static.add(s.t_s, s.gyro_rad_s, s.accel_m_s2)
             self._level_step()
             # RTS before the first IMU sample of the filter can only start the bank
             for ob in self._take_pending(s.t_s):
@@ -212,6 +212,8 @@ class FusionPipeline:
         return out
 
     def _take_pending(self, t_s: float) -> list[RtsObservation]:
+        if not self._pending_rts:
+            return []
         due = sorted((o for o in self._pending_rts if o.t_s <= t_s), key=lambda o: o.t_s)
         self._pending_rts = [o for o in self._pending_rts if o.t_s > t_s]
         return due
@@ -223,6 +225,9 @@ class FusionPipeline:
             self.rejected["imu_filter_refused"] += 1
 
     def _restart(self) -> None:
+        c = self.config
+        self._static = StaticDetector(c.static_window_s, c.static_accel_tol_m_s2,
+                                      c.static_gyro_tol_rad_s)
         self._ekf = None
         self._bank_logw = None
         self._leveled = None

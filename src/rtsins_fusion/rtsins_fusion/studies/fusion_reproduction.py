@@ -242,7 +242,7 @@ def improvement_grid(n_grid: int) -> dict:
 
 
 # ---------------------------------------------------------------------- Hz sweep (Fig. 6)
-def hz_sweep(step_gon: float = 1.0, same_power_loss: float = 0.05) -> dict:
+def hz_sweep(step_gon: float = 1.0, same_ratio: float = 0.97) -> dict:
     """Expected test statistics for a distance bias of MDB size over the Hz circle.
 
     The prior covariance of the last RTS epoch before 28 s (noise-free run at the paper's
@@ -252,8 +252,11 @@ def hz_sweep(step_gon: float = 1.0, same_power_loss: float = 0.05) -> dict:
     the distance MDB follow from the noncentrality ``E^T D^-1 b / sqrt(E^T D^-1 E)``.
 
     Classes (our operational reading of F-Fig. 6): "fails" if no cartesian component
-    test reaches its threshold; "same" if the best component test has a power within
-    ``same_power_loss`` of the spherical test's 1 - beta; "worse" otherwise.
+    test reaches its threshold (no choice involved); "same" if the best cartesian component
+    statistic is at least ``same_ratio`` of the spherical one; "worse" otherwise. The paper
+    gives no number for "nearly identical"; 0.97 is where our statistic stands at the
+    paper's own boundary (10 gon from the axes), and the result lists the fractions for
+    other choices.
     """
     scn = Scenario()
     cfg = scn.fusion_config()
@@ -297,15 +300,25 @@ def hz_sweep(step_gon: float = 1.0, same_power_loss: float = 0.05) -> dict:
 
     best = w_cart[:, :2].max(axis=1)
     fails = best < thr
-    same = ~fails & (power(best) >= power(w_sph) - same_power_loss)
+    same = ~fails & (best >= same_ratio * w_sph)
     worse = ~fails & ~same
+    sensitivity = {
+        f"ratio_{q:.2f}": float((~fails & (best >= q * w_sph)).mean())
+        for q in (0.95, 0.96, 0.97, 0.98, 0.99)
+    }
+    sensitivity.update({
+        f"power_loss_{q:.2f}": float((~fails & (power(best) >= power(w_sph) - q)).mean())
+        for q in (0.03, 0.05)
+    })
+    i110 = int(np.argmin(np.abs(hz / GON_TO_RAD - 110.0)))
     return {
         "fraction_same": float(same.mean()),
         "fraction_cartesian_worse": float(worse.mean()),
         "fraction_cartesian_fails": float(fails.mean()),
         "spherical_identifies_everywhere": bool(np.all(w_sph > thr)),
-        "same_criterion": f"power of the best cartesian component test >= spherical - "
-                          f"{same_power_loss:.2f}",
+        "same_criterion": f"best cartesian component |w| >= {same_ratio:.2f} x spherical |w_D|",
+        "fraction_same_by_criterion": sensitivity,
+        "ratio_at_110_gon": float(best[i110] / w_sph[i110]),
         "distance_bias_mm": float(np.median(mdb_d) * 1e3),
         "cartesian_distance_test_equals_spherical": bool(
             np.allclose(np.sqrt(t_dc), w_sph, rtol=0.02)),
