@@ -22,6 +22,7 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PointStamped, PoseWithCovarianceStamped
 from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import Imu
@@ -81,7 +82,10 @@ class FusionNode(Node):
         self._stale_reported: set[str] = set()
         self._pending_rejections: Counter[str] = Counter()
         self._last_rejection_log_s = -math.inf
-        self.create_timer(float(s["diagnostics_period_s"]), self._publish_diagnostics)
+        # a steady-clock timer: it runs whether or not /clock moves (and the events executor
+        # does not fire sim-time timers reliably); ages and rates use the node's clock
+        self.create_timer(float(s["diagnostics_period_s"]), self._publish_diagnostics,
+                          clock=Clock(clock_type=ClockType.STEADY_TIME))
         # subscriptions last: who sees them (a replay waiting for us) can also see our outputs
         qos_in = QoSProfile(depth=int(s["queue_depth"]), reliability=reliability)
         self.create_subscription(Imu, s["imu_topic"], self._on_imu, qos_in)

@@ -24,6 +24,7 @@ import sys
 import time
 from pathlib import Path
 
+from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rosbags.rosbag2 import StoragePlugin, Writer
@@ -68,7 +69,9 @@ class RecorderNode(Node):
         self._types: dict[str, object] = {}
         self._reliable: dict[str, bool] = {}
         self._closed = False
-        self.create_timer(DISCOVERY_PERIOD_S, self._discover)
+        # steady clock: discovery must go on whether or not a /clock is running
+        self.create_timer(DISCOVERY_PERIOD_S, self._discover,
+                          clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.get_logger().info(f"recording {', '.join(topics)} to {self.bag_path}")
         self._discover()
 
