@@ -358,7 +358,10 @@ class TrackingDriver:
             now_s = self.clock()
             suspicious = kind != rc.MeasurementClass.FULL
             # a reply without distance may mean the lock is gone: ask before using its angles
-            if now_s - last_lock_poll_s >= (0.2 if suspicious else cfg.lock_poll_interval_s):
+            # (at once on the first such reply, then every 0.2 s while they go on)
+            first_suspicious = suspicious and no_distance_run == 0
+            poll_period_s = 0.2 if suspicious else cfg.lock_poll_interval_s
+            if first_suspicious or now_s - last_lock_poll_s >= poll_period_s:
                 last_lock_poll_s = now_s
                 polled = session.lock_status()
                 if polled is not None:
