@@ -89,3 +89,27 @@ def test_filter_on_noise_free_data_converges_to_truth_and_keeps_p_spd():
     assert np.all(pos_err < 1e-3)
     assert np.all(att_err < 0.02 * start_att)  # yaw error of degrees shrinks by 50x and more
     assert np.all(np.abs(f.bg) < 2e-4) and np.all(np.abs(f.ba) < 5e-3)
+
+
+def test_single_filter_fast_path_equals_the_batched_arithmetic():
+    """N = 1 takes the plain-float path; N = 2 the batched one: same numbers to 1e-12."""
+    from rtsins_fusion.core.frames import euler_to_matrix
+
+    def make(n):
+        P = np.diag(np.linspace(1e-6, 1e-3, 15))
+        P[0, 7] = P[7, 0] = 1e-7
+        return BatchEKF(np.broadcast_to(euler_to_matrix(0.4, -0.3, 2.0), (n, 3, 3)),
+                        np.full((n, 3), 0.2), np.full((n, 3), 3.0), np.full((n, 3), 1e-3),
+                        np.full((n, 3), 1e-4), np.broadcast_to(P, (n, 15, 15)), 0.0,
+                        ImuNoise(1.6e-3, 1.7e-4, 1.5e-4, 4e-5), np.array([0, 0, 9.81]))
+
+    one, two = make(1), make(2)
+    rng = np.random.default_rng(9)
+    for _ in range(500):
+        g, a = rng.normal(0, 1.0, 3), rng.normal(0, 1.0, 3) + np.array([0.0, 0.0, -9.8])
+        dt = rng.uniform(1e-4, 5e-3)
+        one.predict(g, a, dt)
+        two.predict(g, a, dt)
+    for name in ("C", "v", "r", "omega_b"):
+        assert np.allclose(getattr(one, name)[0], getattr(two, name)[0], rtol=0, atol=1e-12)
+    assert np.allclose(one.P[0], two.P[0], rtol=1e-12, atol=1e-18)

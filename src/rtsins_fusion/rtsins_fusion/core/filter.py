@@ -153,13 +153,19 @@ class BatchEKF:
         """
         if not (math.isfinite(dt_s) and dt_s > 0.0):
             raise FilterInputError(f"prediction interval must be positive and finite: {dt_s!r}")
+        if self.n == 1 and self.omega_ie_l is None:
+            g = np.asarray(gyro_rad_s, dtype=float).ravel().tolist()
+            a = np.asarray(accel_m_s2, dtype=float).ravel().tolist()
+            if len(g) != 3 or len(a) != 3:
+                raise FilterInputError("IMU sample must be two 3-vectors")
+            if not all(map(math.isfinite, g + a)):
+                raise FilterInputError("IMU sample is not finite")
+            self._predict_one(g, a, dt_s)
+            return
         gyro = np.broadcast_to(np.asarray(gyro_rad_s, dtype=float), (self.n, 3))
         accel = np.broadcast_to(np.asarray(accel_m_s2, dtype=float), (self.n, 3))
         if not (np.isfinite(gyro).all() and np.isfinite(accel).all()):
             raise FilterInputError("IMU sample is not finite")
-        if self.n == 1 and self.omega_ie_l is None:
-            self._predict_one(gyro[0].tolist(), accel[0].tolist(), dt_s)
-            return
         omega = gyro - self.bg
         f_b = accel - self.ba
         C0 = self.C
