@@ -1,7 +1,7 @@
 """A stand-in for the fusion node's outputs in the test process, over real rclpy and DDS.
 
-Publishes ``/fusion/tip_covariance``, ``/fusion/status`` and ``/fusion/odometry`` at a fixed
-rate from a tip trajectory that the test sets, and collects what the measurement graph
+Publishes ``/fusion/tip_covariance`` (tip, covariance, a tilted pole) and ``/fusion/status``
+at a fixed rate from a tip trajectory that the test sets, and collects what the measurement graph
 publishes. Spins in a background thread, so a test can wait and call services meanwhile.
 """
 
@@ -17,7 +17,7 @@ import numpy as np
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseWithCovarianceStamped
-from nav_msgs.msg import Odometry, Path
+from nav_msgs.msg import Path
 from rclpy.executors import MultiThreadedExecutor
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
@@ -48,7 +48,6 @@ class FakeFusion:
         n = self.node
         self.tip_pub = n.create_publisher(PoseWithCovarianceStamped, "/fusion/tip_covariance", 50)
         self.status_pub = n.create_publisher(FilterStatus, "/fusion/status", 10)
-        self.odom_pub = n.create_publisher(Odometry, "/fusion/odometry", 10)
         self.button_pub = n.create_publisher(ButtonEvent, "/pole/button", RELIABLE)
         n.create_subscription(MeasuredPoint, "/measurement/point", self._on_point, LATCHED)
         n.create_subscription(Path, "/measurement/path", self._on_path, LATCHED)
@@ -88,18 +87,14 @@ class FakeFusion:
         status.ready = self.ready
         status.phase = "tracking" if self.ready else "aligning"
         self.status_pub.publish(status)
-        odom = Odometry()
-        odom.header = status.header
-        odom.child_frame_id = "base_link"
-        odom.pose.pose.orientation.x = math.sin(TILT_RAD / 2)
-        odom.pose.pose.orientation.w = math.cos(TILT_RAD / 2)
-        self.odom_pub.publish(odom)
         tip = PoseWithCovarianceStamped()
         tip.header = status.header
         # a little noise, well inside the stillness radius
         x, y, z = self.tip_of_t(t_s) + self._rng.normal(0.0, 0.0005, 3)
         tip.pose.pose.position.x, tip.pose.pose.position.y, tip.pose.pose.position.z = x, y, z
-        tip.pose.pose.orientation.w = 1.0
+        # the pole's attitude, as the fusion node fills it: tilted about x
+        tip.pose.pose.orientation.x = math.sin(TILT_RAD / 2)
+        tip.pose.pose.orientation.w = math.cos(TILT_RAD / 2)
         cov = np.zeros((6, 6))
         cov[:3, :3] = TIP_COV_M2
         cov[3:, 3:] = np.eye(3) * 1e-4

@@ -15,5 +15,6 @@ measurement_node:
       min_spacing_m: 0.0     # and at least this far from the previous one
       publish_period_s: 1.0  # /measurement/path is republished at most this often
     status_timeout_s: 2.0    # /fusion/status older than this counts as not ready
-    tilt_timeout_s: 0.5      # /fusion/odometry older than this: tilt unknown (NaN)
-    pole_axis_body: [0.0, 0.0, 1.0]  # pole direction (to the top) in base_link (FLU)
+    # pole direction (tip to prism) in base_link (FLU), for the tilt reported with a point;
+    # fusion.yaml's lever_arm_m - tip_vector_m, with y and z negated (FRD -> FLU)
+    pole_axis_body: [0.0, 0.0, 1.0]

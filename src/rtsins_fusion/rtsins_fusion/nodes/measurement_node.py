@@ -6,8 +6,8 @@ service measures a static point; a long press or ``/measurement/set_path`` start
 a path. Every point is in the durable log (CSV + GeoJSON Lines, fsynced) before it is
 published on ``/measurement/point`` or acknowledged by a service.
 
-Subscribes ``/pole/button``, ``/fusion/tip_covariance`` (the tip and its covariance),
-``/fusion/status`` (ready), ``/fusion/odometry`` (orientation, for the tilt only).
+Subscribes ``/pole/button``, ``/fusion/tip_covariance`` (the tip, its covariance, and the
+pole's attitude, for the tilt), ``/fusion/status`` (ready).
 Publishes ``/measurement/point``, ``/measurement/path`` (the active path's tip points),
 ``/diagnostics`` (counters of points, refusals and rejected inputs).
 """
@@ -20,10 +20,9 @@ from collections import Counter
 from pathlib import Path as FilePath
 
 import numpy as np
-from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseStamped, PoseWithCovarianceStamped
-from nav_msgs.msg import Odometry, Path
+from nav_msgs.msg import Path
 from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
@@ -32,7 +31,6 @@ from rclpy.task import Future
 from rtsins_fusion.graph_topics import (
     BUTTON_TOPIC,
     DIAGNOSTICS_TOPIC,
-    ODOMETRY_TOPIC,
     STATUS_TOPIC,
     TIP_COVARIANCE_TOPIC,
 )
@@ -45,6 +43,7 @@ from rtsins_fusion.measurement.tip_sample import (
     pole_tilt_rad,
     sample_problem,
 )
+from rtsins_fusion.nodes.conversions import s_to_ns, set_stamp, stamp_to_s
 from rtsins_fusion.nodes.single_threaded_runner import run_single_threaded
 from rtsins_msgs.msg import ButtonEvent, FilterStatus, MeasuredPoint
 from rtsins_msgs.srv import MeasurePoint, SetPath
@@ -59,22 +58,11 @@ PATH_QOS = QoSProfile(
 BUTTON_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
 
 
-def stamp_s(stamp: Time) -> float:
-    """Return a ROS time as float seconds."""
-    return stamp.sec + stamp.nanosec * 1e-9
-
-
-def to_stamp(t_s: float) -> Time:
-    """Return float seconds as a ROS time (ns resolution)."""
-    sec, nanosec = divmod(round(t_s * 1e9), 1_000_000_000)
-    return Time(sec=int(sec), nanosec=int(nanosec))
-
-
 def to_message(point: LoggedPoint) -> MeasuredPoint:
     """Return the logged point as a MeasuredPoint message."""
     m = point.measurement
     msg = MeasuredPoint()
-    msg.header.stamp = to_stamp(m.mid_s)
+    set_stamp(msg.header.stamp, s_to_ns(m.mid_s))
     msg.header.frame_id = point.frame_id
     msg.id = point.id
     msg.label = point.label
@@ -83,8 +71,8 @@ def to_message(point: LoggedPoint) -> MeasuredPoint:
     msg.covariance = [float(v) for v in m.covariance_m2.ravel()]
     msg.sample_count = m.sample_count
     msg.tilt_rad = float(m.tilt_rad)
-    msg.start_time = to_stamp(m.start_s)
-    msg.end_time = to_stamp(m.end_s)
+    set_stamp(msg.start_time, s_to_ns(m.start_s))
+    set_stamp(msg.end_time, s_to_ns(m.end_s))
     msg.path_id = point.path_id
     return msg
 
@@ -124,7 +112,6 @@ class MeasurementNode(Node):
         )
         self.path_publish_period_s = float(p("path.publish_period_s", 1.0).value)
         self.status_timeout_s = float(p("status_timeout_s", 2.0).value)
-        self.tilt_timeout_s = float(p("tilt_timeout_s", 0.5).value)
         self.pole_axis_body = np.array(p("pole_axis_body", [0.0, 0.0, 1.0]).value, dtype=float)
 
         self.log = MeasurementLog(log_directory)
@@ -141,8 +128,6 @@ class MeasurementNode(Node):
 
         self._status: FilterStatus | None = None
         self._status_mono_s = -math.inf
-        self._tilt_rad = math.nan
-        self._tilt_mono_s = -math.inf
         self._pending: PendingPoint | None = None
         self._paths = PathRecorder(self.path_config)
         self._path_msg = Path()
@@ -158,7 +143,6 @@ class MeasurementNode(Node):
             PoseWithCovarianceStamped, TIP_COVARIANCE_TOPIC, self._on_tip, sensor
         )
         self.create_subscription(FilterStatus, STATUS_TOPIC, self._on_status, sensor)
-        self.create_subscription(Odometry, ODOMETRY_TOPIC, self._on_odometry, sensor)
         # the service waits for the window: its task must not hold the default (exclusive)
         # callback group, or the tip epochs it waits for would never be delivered
         self.create_service(
@@ -185,20 +169,15 @@ class MeasurementNode(Node):
         self._status = msg
         self._status_mono_s = time.monotonic()
 
-    def _on_odometry(self, msg: Odometry) -> None:
-        q = msg.pose.pose.orientation
-        self._tilt_rad = pole_tilt_rad(np.array([q.x, q.y, q.z, q.w]), self.pole_axis_body)
-        self._tilt_mono_s = time.monotonic()
-
     def _on_tip(self, msg: PoseWithCovarianceStamped) -> None:
-        position = msg.pose.pose.position
+        position, q = msg.pose.pose.position, msg.pose.pose.orientation
         cov = np.array(msg.pose.covariance, dtype=float).reshape(6, 6)[:3, :3]
-        fresh_tilt = time.monotonic() - self._tilt_mono_s <= self.tilt_timeout_s
         sample = TipSample(
-            t_s=stamp_s(msg.header.stamp),
+            t_s=stamp_to_s(msg.header.stamp),
             tip_m=np.array([position.x, position.y, position.z], dtype=float),
             covariance_m2=cov,
-            tilt_rad=self._tilt_rad if fresh_tilt else math.nan,
+            # the pose's orientation is the pole's attitude of the same epoch (NaN if unset)
+            tilt_rad=pole_tilt_rad(np.array([q.x, q.y, q.z, q.w]), self.pole_axis_body),
         )
         problem = sample_problem(sample)
         if problem is not None:
