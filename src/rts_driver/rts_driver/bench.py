@@ -1,6 +1,6 @@
 """Benchmark: the observation rate the driver sustains against the emulator, and its stamp error.
 
-``python -m rts_driver.bench [--duration-s 10] [--baud 115200]`` prints a JSON summary;
+``python -m rts_driver.bench [--duration-s 8] [--baud 115200] [--repeats 3]`` prints JSON;
 :func:`run` returns it for ``make bench``. The emulator logs the true epoch of every
 measurement; each published observation is matched to its epoch by its Hz value (unique per
 reply) and the stamp error is ``stamp - true epoch``. The driver is told the emulator's latency,
@@ -88,7 +88,36 @@ def _one_run(
     }
 
 
-def run(duration_s: float = 10.0, baud: int = 115200, latency_s: float = 0.010) -> dict[str, Any]:
+def _median_of(runs: list[dict[str, Any]]) -> dict[str, Any]:
+    """Median over repeated runs, figure by figure (nested dicts of numbers)."""
+    first = runs[0]
+    out: dict[str, Any] = {}
+    for key, value in first.items():
+        if isinstance(value, dict) and all(isinstance(r.get(key), dict) for r in runs):
+            if all(isinstance(v, int | float) for v in value.values()):
+                out[key] = {
+                    k: float(np.median([r[key][k] for r in runs if k in r[key]])) for k in value
+                }
+            else:
+                out[key] = value
+        elif isinstance(value, int | float):
+            out[key] = float(np.median([r[key] for r in runs]))
+        else:
+            out[key] = value
+    return out
+
+
+STAMPING_MODES: dict[str, dict[str, Any]] = {
+    "receive": {},
+    # the emulator measures as soon as the request is in: request_to_epoch_s = 0
+    "request_bounded": {"request_to_epoch_s": 0.0},
+    "clock_model": {"stamp_source": "clock_model"},
+}
+
+
+def run(
+    duration_s: float = 8.0, baud: int = 115200, latency_s: float = 0.010, repeats: int = 3
+) -> dict[str, Any]:
     """Run the driver against the emulator and measure rate and stamp error.
 
     Parameters
@@ -99,45 +128,46 @@ def run(duration_s: float = 10.0, baud: int = 115200, latency_s: float = 0.010) 
         Emulated line rate.
     latency_s : float
         Emulator latency, also given to the driver (a calibrated latency).
+    repeats : int
+        Runs per stamping mode; figures are medians over them.
 
     Returns
     -------
     dict
-        ``observations_per_s`` and ``stamp_error_ms`` (stats of stamp - true epoch, receive-
-        based stamps), ``receive_stamps`` with details (the error without the emulator's own
-        write lateness, how late it wrote), ``request_bounded_stamps`` (with
-        ``request_to_epoch_s = 0``) and ``clock_model_stamps`` (``stamp_source: clock_model``):
-        the same figures for the other stamping options.
+        ``observations_per_s`` and ``stamp_error_ms`` (n, mean, median, std, p95_abs, p99_abs,
+        max_abs of stamp - true epoch) for the default configuration (reply-side stamps), and
+        ``modes`` with the same figures and details (new distances per s, the emulator's own
+        write lateness, the clock fit) for each stamping option: ``receive``,
+        ``request_bounded`` (``request_to_epoch_s = 0``) and ``clock_model``.
     """
+    modes: dict[str, Any] = {}
     with tempfile.TemporaryDirectory(prefix="rts-bench-") as tmp:
-        receive = _one_run(duration_s, baud, latency_s, Path(tmp), "receive")
-        # the emulator measures as soon as the request is in: request_to_epoch_s = 0
-        bounded = _one_run(
-            duration_s, baud, latency_s, Path(tmp), "bounded", request_to_epoch_s=0.0
-        )
-        fitted = _one_run(
-            duration_s, baud, latency_s, Path(tmp), "clock_model", stamp_source="clock_model"
-        )
+        for name, overrides in STAMPING_MODES.items():
+            runs = [
+                _one_run(duration_s, baud, latency_s, Path(tmp), f"{name}-{k}", **overrides)
+                for k in range(repeats)
+            ]
+            modes[name] = _median_of(runs)
     return {
         "baud": baud,
         "latency_s": latency_s,
         "duration_s": duration_s,
-        "observations_per_s": receive["observations_per_s"],
-        "stamp_error_ms": receive["stamp_error_ms"],
-        "receive_stamps": receive,
-        "request_bounded_stamps": bounded,
-        "clock_model_stamps": fitted,
+        "repeats": repeats,
+        "observations_per_s": modes["receive"]["observations_per_s"],
+        "stamp_error_ms": modes["receive"]["stamp_error_ms"],
+        "modes": modes,
     }
 
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point: print the benchmark as JSON."""
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    parser.add_argument("--duration-s", type=float, default=10.0)
+    parser.add_argument("--duration-s", type=float, default=8.0)
     parser.add_argument("--baud", type=int, default=115200)
     parser.add_argument("--latency-s", type=float, default=0.010)
+    parser.add_argument("--repeats", type=int, default=3)
     args = parser.parse_args(argv)
-    result = run(args.duration_s, args.baud, args.latency_s)
+    result = run(args.duration_s, args.baud, args.latency_s, args.repeats)
     print(json.dumps(result, indent=2, default=lambda v: None if not math.isfinite(v) else v))
     return 0
 
