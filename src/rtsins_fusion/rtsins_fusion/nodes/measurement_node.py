@@ -231,6 +231,11 @@ class MeasurementNode(Node):
         if not math.isfinite(window_s) or window_s < 0.0:
             return f"window_s must be >= 0 (0 = default), got {window_s}"
         config = self.static_config.with_window(window_s)
+        if config.settle_s + config.window_s >= config.timeout_s:
+            return (
+                f"window_s {config.window_s:g} s plus settle_s {config.settle_s:g} s does not "
+                f"fit in the timeout of {config.timeout_s:g} s"
+            )
         averager = StaticPointAverager(config, self._now_s())
         self._pending = PendingPoint(averager, label, future)
         self.get_logger().info(
