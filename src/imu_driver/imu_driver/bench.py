@@ -1,0 +1,143 @@
+"""Benchmarks of the IMU driver: decoder throughput, and stamps against the emulator's truth.
+
+``run()`` returns the figures for ``make bench``; ``python -m imu_driver.bench`` prints them.
+
+- ``frames_per_s``: 400 Hz-style MTData2 frames (counter, time, DeltaQ/DeltaV, rate,
+  acceleration, status, temperature; 95 bytes) framed, checked and decoded per second, fed in
+  4 kB chunks; median of repeats. ``framing_only_frames_per_s`` leaves the decode out.
+- ``driver_*``: the driver against ``mti-emulator`` over a real pseudo-terminal at 400 Hz with
+  2 ms of uniform line jitter and 50 ppm clock drift: samples delivered per second, lost
+  samples, CPU time of the process per sample, and the stamp error (stamp - true sample time)
+  after convergence. The error's mean is the latency floor of the host's pty path (never
+  observable from the data); ``stamp_error_minus_floor_*`` removes the floor measured in a
+  jitter-free run, as a deployment does with its ``latency_s`` parameter.
+"""
+
+from __future__ import annotations
+
+import json
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from imu_driver.device_setup import imu_outputs
+from imu_driver.driver import DriverConfig, ImuMeasurement, MtiDriver
+from imu_driver.emulator import delta_q
+from imu_driver.mtdata2 import Xdi, decode_mtdata2, encode_mtdata2
+from imu_driver.xbus_framing import FrameParser, Mid, build_frame
+
+
+def sample_stream(n: int) -> bytes:
+    """``n`` frames with the driver's full 400 Hz output set."""
+    rng = np.random.default_rng(0)
+    frames = []
+    for k in range(n):
+        gyro = rng.normal(0, 0.1, 3)
+        accel = rng.normal(0, 0.1, 3) + np.array([0.0, 0.0, 9.81])
+        values = {Xdi.PACKET_COUNTER: k & 0xFFFF, Xdi.SAMPLE_TIME_FINE: 25 * k,
+                  Xdi.DELTA_Q: delta_q(gyro, 0.0025), Xdi.DELTA_V: (accel * 0.0025).tolist(),
+                  Xdi.RATE_OF_TURN: gyro.tolist(), Xdi.ACCELERATION: accel.tolist(),
+                  Xdi.STATUS_WORD: 0, Xdi.TEMPERATURE: 31.5}
+        payload = encode_mtdata2((xdi, values[xdi]) for xdi, _ in imu_outputs(400))
+        frames.append(build_frame(Mid.MTDATA2, payload))
+    return b"".join(frames)
+
+
+def decoder_throughput(n: int = 20_000, repeats: int = 5) -> dict[str, float]:
+    """Frames per second through the parser, with and without MTData2 decoding."""
+    stream = sample_stream(n)
+    chunks = [stream[i:i + 4096] for i in range(0, len(stream), 4096)]
+    full, framing = [], []
+    for _ in range(repeats):
+        parser = FrameParser()
+        t = time.perf_counter()
+        count = 0
+        for c in chunks:
+            for f in parser.feed(c):
+                decode_mtdata2(f.data)
+                count += 1
+        full.append(count / (time.perf_counter() - t))
+        parser = FrameParser()
+        t = time.perf_counter()
+        count = sum(len(parser.feed(c)) for c in chunks)
+        framing.append(count / (time.perf_counter() - t))
+        assert count == n
+    return {"frames_per_s": statistics.median(full),
+            "framing_only_frames_per_s": statistics.median(framing),
+            "frame_bytes": len(stream) / n}
+
+
+def driver_run(seconds: float, jitter_ms: float,
+               drift_ppm: float) -> tuple[dict[str, Any], np.ndarray]:
+    """The driver against the emulator: figures, and the stamp errors after convergence."""
+    with tempfile.TemporaryDirectory() as tmp:
+        truth_path = Path(tmp) / "truth.csv"
+        emu = subprocess.Popen(
+            [sys.executable, "-m", "imu_driver.emulator", "--jitter-ms", str(jitter_ms),
+             "--drift-ppm", str(drift_ppm), "--truth-log", str(truth_path)],
+            stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+        assert emu.stdout is not None and emu.stdin is not None
+        port = emu.stdout.readline().strip()
+        emu.stdout.readline()
+        got: list[ImuMeasurement] = []
+        driver = MtiDriver(DriverConfig(port=port), got.append)
+        driver.start()
+        while not got:
+            time.sleep(0.01)
+        cpu0, t0, n0 = time.process_time(), time.monotonic(), len(got)
+        time.sleep(seconds)
+        cpu1, t1, n1 = time.process_time(), time.monotonic(), len(got)
+        driver.stop()
+        emu.stdin.write("quit\n")
+        emu.stdin.flush()
+        emu.wait(10)
+        truth = {}
+        for line in truth_path.read_text().splitlines()[1:]:
+            _, stf, _, t_s, _ = line.split(",")
+            truth[int(stf)] = float(t_s)
+    stfs = [m.sample_time_fine for m in got]
+    sent = [s for s in truth if stfs[0] <= s <= stfs[-1]]
+    err = np.array([m.stamp_s - truth[m.sample_time_fine] for m in got])
+    skip = 400 * 10  # convergence
+    late = err[skip:] if len(err) > 2 * skip else err[len(err) // 2:]
+    return {
+        "samples_per_s": (n1 - n0) / (t1 - t0),
+        "samples_lost": len(sent) - len(set(stfs)),
+        "cpu_us_per_sample": 1e6 * (cpu1 - cpu0) / max(1, n1 - n0),
+        "stamp_error_mean_s": float(late.mean()),
+        "stamp_error_std_s": float(late.std()),
+        "stamp_error_max_abs_s": float(np.abs(late).max()),
+        "stamp_error_p99_abs_s": float(np.percentile(np.abs(late), 99)),
+        "drift_ppm_estimated": driver.clock.state().drift_ppm,
+        "seconds": seconds,
+    }, late
+
+
+def run(seconds: float = 60.0) -> dict[str, Any]:
+    """All figures (about ``1.3 * seconds`` + 10 s)."""
+    out: dict[str, Any] = decoder_throughput()
+    floor, _ = driver_run(max(seconds / 3, 25.0), 0.0, 0.0)
+    figures, late = driver_run(seconds, 2.0, 50.0)
+    out.update({f"driver_{k}": v for k, v in figures.items()})
+    out["latency_floor_s"] = floor["stamp_error_mean_s"]
+    corrected = np.abs(late - floor["stamp_error_mean_s"])
+    out["stamp_error_minus_floor_max_abs_s"] = float(corrected.max())
+    out["stamp_error_minus_floor_p99_abs_s"] = float(np.percentile(corrected, 99))
+    return out
+
+
+def main() -> int:
+    """Print the figures as JSON."""
+    seconds = float(sys.argv[1]) if len(sys.argv) > 1 else 60.0
+    print(json.dumps(run(seconds), indent=2))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
