@@ -15,8 +15,6 @@ import yaml
 NODE = r"""
 import os, signal, sys, time
 mode = sys.argv[1]
-print("range", os.environ.get("ROS_AUTOMATIC_DISCOVERY_RANGE"), "extra", os.environ.get("EXTRA"),
-      flush=True)
 if mode == "stubborn":
     signal.signal(signal.SIGINT, lambda *a: print("ignoring SIGINT", flush=True))
     signal.signal(signal.SIGTERM, lambda *a: print("ignoring SIGTERM", flush=True))
@@ -25,6 +23,9 @@ else:
         print("stopping on", signal.Signals(signum).name, flush=True)
         sys.exit(0)
     signal.signal(signal.SIGINT, stop)
+# only now: the test sends its Ctrl-C once it has seen this line
+print("range", os.environ.get("ROS_AUTOMATIC_DISCOVERY_RANGE"), "extra", os.environ.get("EXTRA"),
+      flush=True)
 if mode.startswith("exit"):
     time.sleep(1.0)
     sys.exit(int(mode[4:]))
