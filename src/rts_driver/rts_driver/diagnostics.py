@@ -55,6 +55,7 @@ def key_values(status: DriverStatus, ntp: NtpStatus) -> list[tuple[str, str]]:
         "reacquisitions",
         "edm_restarts",
         "reconnects",
+        "reconnect_attempts",
         "port_losses",
     ):
         pairs.append((name, str(getattr(status, name))))

@@ -149,6 +149,7 @@ class DriverStatus:
     reacquisitions: int = 0
     edm_restarts: int = 0
     reconnects: int = 0
+    reconnect_attempts: int = 0
     port_losses: int = 0
     counts_by_code: dict[int, int] = field(default_factory=dict)
     rate_hz: float = 0.0
@@ -255,12 +256,15 @@ class TrackingDriver:
     def run(self) -> None:
         """Connect, track and recover until :meth:`stop`."""
         backoff_s = self.config.reconnect_initial_backoff_s
-        first = True
+        connected_before = False
         while not self.stop_event.is_set():
-            if not first:
-                self._count("reconnects")
-            first = False
             session = self._connect()
+            if connected_before or session is None:
+                self._count("reconnect_attempts")
+            if session is not None:
+                if connected_before:
+                    self._count("reconnects")
+                connected_before = True
             if session is None:
                 self._set_state("reconnecting", f"port unavailable, next try in {backoff_s:.1f} s")
                 if self._wait(backoff_s):
@@ -327,6 +331,7 @@ class TrackingDriver:
             return
         timeouts_in_row = 0
         no_distance_run = 0
+        edm_restarts_in_row = 0
         last_lock_poll_s = self.clock()
         lock_state = 1
         while not self.stop_event.is_set():
@@ -376,11 +381,18 @@ class TrackingDriver:
             else:
                 if kind == rc.MeasurementClass.FULL:
                     no_distance_run = 0
+                    edm_restarts_in_row = 0
                 else:
                     no_distance_run += 1
                 self.handle_reply(raw, lock_state)
                 if lock_state != 0:
                     self._set_state("tracking", f"tracking {self.info.name}")
+            if edm_restarts_in_row >= 2:
+                # "locked" but the EDM stays dry after two restarts: a wrong target, or a lock
+                # the instrument has not given up yet; search afresh
+                self.log.warning("no distance after %d EDM restarts", edm_restarts_in_row)
+                lock_state = 0
+                edm_restarts_in_row = 0
             if lock_state == 0:
                 self._count("lock_losses")
                 self._set_state("lock_lost", "prism lock lost; searching around the last direction")
@@ -395,6 +407,7 @@ class TrackingDriver:
                 self.log.info("%d replies without distance; restarting the EDM", no_distance_run)
                 session.start_measuring()
                 no_distance_run = 0
+                edm_restarts_in_row += 1
 
     def _acquire(self, session: GeoComSession, around: tuple[float, float] | None) -> bool:
         """Search and lock until it works, with back-off. False: port lost or stopping."""

@@ -63,6 +63,12 @@ def test_faults_are_survived_reported_and_recovered(
         status = inject("drop_port 1.0", lambda s: s.port_losses >= 1 and s.reconnects >= 1)
         assert "reconnecting" in run.states
 
+        # a long dry spell while "locked": EDM restarts, then a fresh search
+        losses = status.lock_losses
+        status = inject(
+            "angle_only 60", lambda s: s.edm_restarts >= 2 and s.lock_losses >= losses + 1
+        )
+
         # diagnostics carry the counts and the clock state
         final = run.driver.status()
         values = dict(key_values(final, read_ntp_status()))

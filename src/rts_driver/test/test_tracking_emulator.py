@@ -91,7 +91,7 @@ def test_tcp_connection(emulator_factory: Callable[..., EmulatorProcess]) -> Non
 def test_unreachable_port_keeps_retrying(tmp_path: Path) -> None:
     config = driver_config(str(tmp_path / "no-such-port"), reconnect_max_backoff_s=0.2)
     with DriverRun(config) as run:
-        assert wait_for(lambda: run.driver.status().reconnects >= 2, 20.0)
+        assert wait_for(lambda: run.driver.status().reconnect_attempts >= 2, 20.0)
         status = run.driver.status()
         assert status.state in ("reconnecting", "connecting")
         assert not status.connected
