@@ -4,8 +4,11 @@ from __future__ import annotations
 
 import math
 import statistics
+import time
 from collections.abc import Callable
 from pathlib import Path
+
+import pytest
 
 from rts_driver.driver_harness import (
     DriverRun,
@@ -15,6 +18,7 @@ from rts_driver.driver_harness import (
     write_motion_csv,
 )
 from rts_driver.emulator_process import EmulatorProcess
+from rts_driver.motion import load_motion_csv, to_spherical
 
 SIGMA_DISTANCE_M = 0.003
 DRIFT_PPM = 1000.0  # a poor instrument clock (fast), so a few seconds of fit can see it
@@ -25,6 +29,7 @@ def test_observations_follow_the_trajectory(
 ) -> None:
     motion = write_motion_csv(tmp_path / "rts_motion.csv")
     truth_path = tmp_path / "truth.csv"
+    t0_unix_s = time.time() - 5.0  # the walk began 5 s ago (as the demo's --t0 may say)
     emu = emulator_factory(
         "--motion",
         str(motion),
@@ -34,7 +39,10 @@ def test_observations_follow_the_trajectory(
         str(DRIFT_PPM),
         "--latency-s",
         "0.010",
+        "--t0",
+        f"{t0_unix_s:.6f}",
     )
+    assert emu.t0_unix_s == pytest.approx(t0_unix_s, abs=1e-6)
     with DriverRun(driver_config(emu.port, latency_s=0.010)) as run:
         assert wait_for(lambda: run.published() >= 150, 40.0), run.driver.status()
         status = run.driver.status()
@@ -43,9 +51,16 @@ def test_observations_follow_the_trajectory(
     matched = [(obs, truth[obs.hz_rad]) for obs in observations if obs.hz_rad in truth]
     assert len(matched) >= 0.9 * len(observations)
 
+    # the emulated truth is the motion file's trajectory, interpolated at the epoch
+    traj = load_motion_csv(motion)
     distance_residuals_m = []
     stamp_errors_s = []
     for obs, row in matched:
+        hz_file, zenith_file, d_file = to_spherical(traj.position_at(row["traj_t_s"]))
+        assert (hz_file, zenith_file, d_file) == pytest.approx(
+            (row["hz_true_rad"], row["zenith_true_rad"], row["distance_true_m"]), abs=1e-9
+        )
+        assert row["traj_t_s"] == pytest.approx(row["epoch_unix_s"] - emu.t0_unix_s, abs=1e-6)
         assert row["return_code"] in (0.0, 1284.0)
         d_hz = (obs.hz_rad - row["hz_true_rad"] + math.pi) % (2 * math.pi) - math.pi
         assert abs(d_hz) < 6 * obs.sigma_hz_rad, (obs, row)
