@@ -443,12 +443,14 @@ def _figures(out_dir: Path, mc_rts, mc_gnss, grid, sweep, fig5) -> list[str]:
         mc = res.error.std(axis=0, ddof=1)
         est = np.sqrt((res.sd**2).mean(axis=0))
         for i, ax in enumerate(axes):
-            ax.fill_between(res.t_s, 0, mc[:, 6 + i] * 1e3, color="0.8", alpha=0.6)
+            ax.fill_between(res.t_s, 0.9 * mc[:, 6 + i] * 1e3, 1.1 * mc[:, 6 + i] * 1e3,
+                            color="0.6", alpha=0.35, lw=0)
+            ax.plot(res.t_s, mc[:, 6 + i] * 1e3, color="0.35", lw=0.6)
             ax.plot(res.t_s, est[:, 6 + i] * 1e3, color=col, label=f"{label} estimated SD")
             ax.set_ylabel(f"SD {'xyz'[i]} [mm]")
             ax.set_ylim(0, None)
     axes[0].legend(loc="upper right", fontsize=8)
-    axes[0].set_title("Post-update position SD: filter (lines) vs Monte Carlo (grey)")
+    axes[0].set_title("Post-update position SD: filter (colour) vs Monte Carlo (grey, +-10 % band)")
     axes[-1].set_xlabel("t [s]")
     fig.tight_layout()
     fig.savefig(out_dir / "fig3_position_sd.png", dpi=110)
