@@ -127,7 +127,9 @@ class ClockModel:
                 self._start()
                 self.update(device_s, host_s)
                 return
-        if self._block_min is None or y < self._block_min[1]:
+        # least delayed = least above the current line (the drift tilts raw offsets)
+        if self._block_min is None or y - self._c1 * x < self._block_min[1] - self._c1 * \
+                self._block_min[0]:
             self._block_min = (x, y)
             if not self._minima:  # provisional model: slope 1, offset of the least delay
                 self._c0 = y
