@@ -125,3 +125,27 @@ def test_param_frame_conversion_matches_matrix_conversion() -> None:
     b, m = cf.frd_to_flu(p[:3], am.correction_matrix(p))
     q = cf.params_flu_to_frd(p)  # the map is its own inverse
     assert q[:3] == pytest.approx(b) and am.correction_matrix(q) == pytest.approx(m)
+
+
+def test_mounting_sigma_honest_only_with_calibration_covariance() -> None:
+    """alpha_zx/alpha_zy errors act like mounting errors: propagate the triad covariance."""
+    rng = np.random.default_rng(12)
+    pos = sim.ring_positions((10.0, 25.0, 40.0, 50.0), 6)
+    z2_plain, z2_full = [], []
+    for _ in range(12):
+        cal = am.calibrate_triad(sim.simulate_poses(sim.PAPER_I2_24, ps.scheme("24"), rng, 50),
+                                 "I2")
+        d = sim.simulate_tilted_positions(pos, rng.uniform(-3, 3, len(pos)), sim.PAPER_I2_24,
+                                          sim.PAPER_MOUNTING_M2_RAD, 2.2, rng, 1.5e-3, 0.7e-3,
+                                          1e-3, n_samples=50)
+        f = np.array([cal.apply(r).mean(0) for r in d["raw"]])
+        cov = np.array([cal.matrix @ np.cov(r.T) @ cal.matrix.T / len(r) for r in d["raw"]])
+        args = (d["prism_t"][:, :2], d["ground_t"][:2], f, cov, 2.2, 1.5e-3, 1e-3)
+        plain = estimate_mounting(*args)
+        jac = am.force_jacobians("I2", cal.params, d["raw"].mean(axis=1))
+        full = estimate_mounting(*args, calib_jacobians=jac, calib_cov=cal.cov)
+        assert np.all(full.sigmas_rad > plain.sigmas_rad)
+        for res, acc in ((plain, z2_plain), (full, z2_full)):
+            acc.extend(((res.mounting_rad - sim.PAPER_MOUNTING_M2_RAD) / res.sigmas_rad) ** 2)
+    assert 0.3 < np.mean(z2_full) < 2.5, np.mean(z2_full)
+    assert np.mean(z2_plain) > 1.5 * np.mean(z2_full)

@@ -101,6 +101,20 @@ def simulate_raw(p9: np.ndarray, true_force_m_s2: np.ndarray) -> np.ndarray:
     return np.asarray(true_force_m_s2) @ m_fwd.T + p9[:3]
 
 
+def force_jacobians(model: str, p9: np.ndarray, raw_means_m_s2: np.ndarray) -> np.ndarray:
+    """d f / d x of calibrated forces w.r.t. the model's parameters, (k, 3, u), numerically."""
+    from rtsins_fusion.calibration.gauss_helmert import numeric_jacobian
+
+    u = MODELS[model]
+    raw = np.atleast_2d(raw_means_m_s2)
+
+    def fun(x: np.ndarray) -> np.ndarray:
+        return apply_model(full_params(model, x), raw).ravel()
+
+    jac = numeric_jacobian(fun, np.asarray(p9, dtype=float)[:u], step=1e-7)
+    return jac.reshape(raw.shape[0], 3, u)
+
+
 def _condition(model: str, g_m_s2: float):
     u = MODELS[model]
 

@@ -72,6 +72,8 @@ def estimate_mounting(
     sigma_prism_m: float,
     sigma_ground_m: float,
     alpha: float = 0.05,
+    calib_jacobians: np.ndarray | None = None,
+    calib_cov: np.ndarray | None = None,
 ) -> MountingResult:
     """Estimate (phi_pb, theta_pb) from static tilted positions (C-eq 16).
 
@@ -82,6 +84,11 @@ def estimate_mounting(
     f_b_m_s2 : (k, 3) calibrated mean specific force per position, body FRD
     cov_f_m2_s4 : (k, 3, 3) covariance of those means
     sigma_prism_m, sigma_ground_m : standard deviation per horizontal coordinate
+    calib_jacobians, calib_cov : optional (k, 3, u) derivatives of the calibrated forces with
+        respect to the triad parameters and their (u, u) covariance. Given, the calibration's
+        uncertainty enters Q_ll, correlated over all positions (the paper treats the
+        calibration as known, which makes the mounting sigmas too small when the triad
+        parameters are uncertain: alpha_zx/alpha_zy act like phi_pb/theta_pb).
     """
     prism = np.asarray(prism_en_m, dtype=float)
     k = prism.shape[0]
@@ -102,10 +109,15 @@ def estimate_mounting(
         q_ll[s : s + 2, s : s + 2] = np.eye(2) * sigma_prism_m**2
         q_ll[s + 2 : s + 4, s + 2 : s + 4] = np.eye(2) * sigma_ground_m**2
         q_ll[s + 4 : s + 7, s + 4 : s + 7] = cov_f[i]
+    if calib_jacobians is not None and calib_cov is not None:
+        jac = np.asarray(calib_jacobians, dtype=float)
+        cc = np.einsum("iau,uv,jbv->iajb", jac, np.asarray(calib_cov, dtype=float), jac)
+        idx = np.array([i * OBS_PER_POSITION + 4 + a for i in range(k) for a in range(3)])
+        q_ll[np.ix_(idx, idx)] += cc.reshape(3 * k, 3 * k)
     cond, jl = _eta_condition(pole_length_m)
     try:
-        res = gauss_helmert(cond, np.zeros(2), l_obs, q_ll, jac_l=jl, tol_dx=1e-10,
-                            tol_dv=1e-9)
+        res = gauss_helmert(cond, np.zeros(2), l_obs, q_ll, jac_l=jl, tol_dx=1e-9,
+                            tol_dv=1e-8)
     except AdjustmentError as exc:
         raise CalibrationInputError(
             f"mounting cannot be determined from these {k} positions: {exc} "

@@ -118,11 +118,16 @@ def run_variant(n_samples: int, rng: np.random.Generator, quick: bool) -> dict:
     mdata = sim.simulate_tilted_positions(
         pos, rng.uniform(-np.pi, np.pi, len(pos)), sim.PAPER_I2_24, sim.PAPER_MOUNTING_M2_RAD,
         2.20, rng, SIGMA_PRISM_M, SIGMA_PRISM_UP_M, SIGMA_GLIDE_M, n_samples)
-    mounts = {}
+    mounts, mounts_full = {}, {}
     for nm, cal in cals.items():
         f, cov = _f_b(cal, mdata["raw"])
         mounts[nm] = estimate_mounting(mdata["prism_t"][:, :2], mdata["ground_t"][:2], f, cov,
                                        2.20, SIGMA_PRISM_M, SIGMA_GLIDE_M)
+        # the same with the calibration's covariance propagated into the forces
+        jac = am.force_jacobians(cal.model, cal.params, mdata["raw"].mean(axis=1))
+        mounts_full[nm] = estimate_mounting(
+            mdata["prism_t"][:, :2], mdata["ground_t"][:2], f, cov, 2.20, SIGMA_PRISM_M,
+            SIGMA_GLIDE_M, calib_jacobians=jac, calib_cov=cal.cov)
     res["mounting"] = {}
     for nm, mr in mounts.items():
         mname = "M" + nm[1]
@@ -135,6 +140,12 @@ def run_variant(n_samples: int, rng: np.random.Generator, quick: bool) -> dict:
             "global_test": mr.test.to_dict(),
             "paper": {"estimate_gon": [p[0], p[2]], "sigma_gon": [p[1], p[3]], "T": p[4]},
             "sigma_ratio_to_paper": (sig / np.array([p[1], p[3]])).tolist(),
+            "with_calibration_covariance": {
+                "estimate_gon": (mounts_full[nm].mounting_rad / GON).tolist(),
+                "sigma_gon": (mounts_full[nm].sigmas_rad / GON).tolist(),
+                "z_vs_truth": ((mounts_full[nm].mounting_rad - sim.PAPER_MOUNTING_M2_RAD)
+                               / mounts_full[nm].sigmas_rad).tolist(),
+                "global_test": mounts_full[nm].test.to_dict()},
         }
     # evaluation (C-Section 5.3, Table 7): 1.40 m pole, 75 points, tilts up to 50 gon
     n_eval = 75
@@ -165,13 +176,15 @@ def run_variant(n_samples: int, rng: np.random.Generator, quick: bool) -> dict:
 def replications(n_runs: int, n_samples: int, rng: np.random.Generator) -> dict:
     """Repeat the whole chain (calibration, mounting, evaluation) to show the spread."""
     sp: dict[str, list[float]] = {m: [] for m in PAPER_T7}
-    ok_i2 = ok_m2 = ok_t5 = ok_order = 0
+    ok_i2 = ok_m2 = ok_m2_full = ok_t5 = ok_order = 0
     for _ in tqdm(range(n_runs), desc=f"replications n={n_samples}", leave=False):
         v = run_variant(n_samples, rng, quick=True)
         for m in sp:
             sp[m].append(v["evaluation"][m]["sigma_p_mm"])
         ok_i2 += int(np.all(np.abs(v["accel"]["I2"]["z_vs_truth"]) < 3))
         ok_m2 += int(np.all(np.abs(v["mounting"]["M2"]["z_vs_truth"]) < 3))
+        zf = v["mounting"]["M2"]["with_calibration_covariance"]["z_vs_truth"]
+        ok_m2_full += int(np.all(np.abs(zf) < 3))
         acc = [v["accel"][m]["global_test"]["accepted"] for m in ("I0", "I1", "I2")]
         ok_t5 += int(acc == [False, False, True])
         e = {m: v["evaluation"][m]["sigma_p_mm"] for m in ("I0", "I1", "I2")}
@@ -182,6 +195,7 @@ def replications(n_runs: int, n_samples: int, rng: np.random.Generator) -> dict:
                                          float(np.percentile(x, 95))] for m, x in sp.items()},
         "fraction_I2_all_within_3sigma": ok_i2 / n_runs,
         "fraction_M2_within_3sigma": ok_m2 / n_runs,
+        "fraction_M2_within_3sigma_with_calibration_covariance": ok_m2_full / n_runs,
         "fraction_table5_pattern": ok_t5 / n_runs,
         "fraction_order_I0_I1_I2": ok_order / n_runs,
     }
@@ -370,6 +384,9 @@ def checks(results: dict) -> dict:
         zm = np.abs(var["mounting"]["M2"]["z_vs_truth"])
         out[f"{key}: M2 truth within 3 sigma"] = {"ok": bool(np.all(zm < 3)),
                                                   "detail": f"max |z| = {zm.max():.2f}"}
+        zf = np.abs(var["mounting"]["M2"]["with_calibration_covariance"]["z_vs_truth"])
+        out[f"{key}: M2 truth within 3 sigma (calibration covariance propagated)"] = {
+            "ok": bool(np.all(zf < 3)), "detail": f"max |z| = {zf.max():.2f}"}
         tests = {m: var["accel"][m]["global_test"]["accepted"] for m in ("I0", "I1", "I2")}
         out[f"{key}: Table 5 pattern"] = {
             "ok": tests == {"I0": False, "I1": False, "I2": True}, "detail": str(tests)}
