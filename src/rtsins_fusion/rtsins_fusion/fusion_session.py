@@ -10,6 +10,7 @@ report. Free of rclpy.
 
 from __future__ import annotations
 
+import math
 from collections import Counter
 from typing import Any
 
@@ -27,8 +28,8 @@ from rtsins_fusion.nodes.conversions import (
 OBSERVATION_REASONS = ("rts_observation_removed", "rts_epoch_rejected")
 # reasons that are part of normal operation: RTS epochs before the filter can use them
 EXPECTED_REASONS = ("rts_before_alignment", "rts_no_distance_for_alignment")
-# pipeline reasons that report an event while the input itself was used
-EVENT_REASONS = ("imu_gap",)
+# reasons that report an event while the input itself was used
+EVENT_REASONS = ("imu_gap", "realign_after_rts_outage")
 
 
 class FusionSession:
@@ -38,14 +39,24 @@ class FusionSession:
     ----------
     config : FusionConfig
         The core's configuration.
+    max_coast_s : float
+        Longest RTS outage the inertial solution is trusted to bridge, s of stamp time. After
+        it the pipeline starts again (static start, then the initialisation motion): a MEMS
+        solution that coasted longer may come back on a wrong state without any test failing.
+        ``inf`` disables this.
     """
 
-    def __init__(self, config: FusionConfig) -> None:
+    def __init__(self, config: FusionConfig, max_coast_s: float = math.inf) -> None:
         self.config = config
+        self.max_coast_s = float(max_coast_s)
         self.pipeline = FusionPipeline(config)
         self.received: Counter[str] = Counter()
         self.boundary_rejected: Counter[str] = Counter()
         self.last_stamp_s: dict[str, float] = {}
+        self.realignments = 0
+        self._earlier_rejected: Counter[str] = Counter()  # of pipelines replaced by a restart
+        self._earlier_updates = 0
+        self._last_update_s = -math.inf
         self._reported: Counter[str] = Counter()
 
     def add_imu_msg(self, msg: Any) -> list[FusionOutput]:
@@ -53,7 +64,7 @@ class FusionSession:
         self.received["imu"] += 1
         sample = imu_from_msg(msg)
         self.last_stamp_s["imu"] = sample.t_s
-        return self.pipeline.add_imu(sample)
+        return self._watch(self.pipeline.add_imu(sample))
 
     def add_rts_msg(self, msg: Any) -> list[FusionOutput]:
         """Convert and queue one ``rtsins_msgs/RtsObservation``; return the due outputs."""
@@ -64,15 +75,31 @@ class FusionSession:
             self.boundary_rejected[exc.reason] += 1
             return []
         self.last_stamp_s["rts"] = ob.t_s
-        return self.pipeline.add_rts(ob)
+        return self._watch(self.pipeline.add_rts(ob))
 
     def flush(self) -> list[FusionOutput]:
         """Process everything still buffered (end of a bag)."""
-        return self.pipeline.flush()
+        return self._watch(self.pipeline.flush())
+
+    def _watch(self, outputs: list[FusionOutput]) -> list[FusionOutput]:
+        """Restart the pipeline after an RTS outage longer than ``max_coast_s``."""
+        for out in outputs:
+            if out.update is not None:
+                self._last_update_s = out.t_s
+        if (outputs and outputs[-1].phase == "coasting"
+                and outputs[-1].t_s - self._last_update_s > self.max_coast_s):
+            self._earlier_rejected.update(self.pipeline.rejected)
+            self._earlier_rejected["realign_after_rts_outage"] += 1
+            self._earlier_updates += int(self.pipeline.accepted.get("rts", 0))
+            self.pipeline = FusionPipeline(self.config)
+            self._last_update_s = -math.inf
+            self.realignments += 1
+        return outputs
 
     def rejected(self) -> dict[str, int]:
-        """All rejections so far by reason: the boundary's and the pipeline's."""
+        """All rejections (and events) so far by reason: the boundary's and the pipeline's."""
         out = Counter(self.boundary_rejected)
+        out.update(self._earlier_rejected)
         out.update(self.pipeline.rejected)
         return dict(sorted(out.items()))
 
@@ -97,7 +124,7 @@ class FusionSession:
         imu_rejected = sum(v for k, v in dropped.items() if k.startswith("imu_"))
         return StatusCounters(
             imu_samples=self.received["imu"] - imu_rejected,
-            updates=int(self.pipeline.accepted.get("rts", 0)),
+            updates=self._earlier_updates + int(self.pipeline.accepted.get("rts", 0)),
             rejected_observations=observations,
             rejected_inputs=inputs,
         )

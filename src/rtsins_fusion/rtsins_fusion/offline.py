@@ -127,7 +127,7 @@ def process_bag(
     except ValueError as exc:
         raise OfflineError(str(exc)) from exc
     settings, _ = fusion_parameters.split(params)
-    session = FusionSession(config)
+    session = FusionSession(config, float(settings["max_coast_s"]))
     result = OfflineResult()
     store = smartpole_typestore()
     out_dir.mkdir(parents=True, exist_ok=True)

@@ -56,7 +56,7 @@ class FusionNode(Node):
                   for name in fusion_parameters.all_defaults()}
         self.settings, _ = fusion_parameters.split(values)
         self.config = fusion_parameters.fusion_config(values)
-        self.session = FusionSession(self.config)
+        self.session = FusionSession(self.config, float(self.settings["max_coast_s"]))
         s = self.settings
         reliability = {"reliable": ReliabilityPolicy.RELIABLE,
                        "best_effort": ReliabilityPolicy.BEST_EFFORT}.get(s["input_reliability"])
@@ -135,6 +135,9 @@ class FusionNode(Node):
                          for k, v in sorted(self._pending_rejections.items()))
         if "imu_gap" in self._pending_rejections:
             text += " (an IMU gap longer than max_imu_gap_s: the filter re-aligns)"
+        if "realign_after_rts_outage" in self._pending_rejections:
+            text += (f" (no RTS update for more than max_coast_s = "
+                     f"{self.settings['max_coast_s']} s: the filter re-aligns)")
         self.get_logger().warning(f"bad input: {text}")
         self._pending_rejections.clear()
         self._last_rejection_log_s = time.monotonic()
