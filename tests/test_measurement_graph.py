@@ -20,8 +20,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 import rclpy
-from rclpy.qos import QoSProfile, ReliabilityPolicy
-from std_msgs.msg import Bool
 
 sys.path.insert(0, str(Path(__file__).parent / "helpers"))
 from fake_fusion import TILT_RAD, TIP_COV_M2, FakeFusion
@@ -194,14 +192,6 @@ def test_path_by_long_presses_on_the_button_line(fresh: FakeFusion, tmp_path: Pa
         "rtsins_fusion.nodes.button_node", tmp_path / "button_node.out",
         "-p", "backend:=sim", "-p", "long_press_s:=0.5",
     )
-    qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
-    level = fresh.node.create_publisher(Bool, "/button_node/sim_level", qos)
-
-    def hold(duration_s: float) -> None:
-        level.publish(Bool(data=True))
-        time.sleep(duration_s)
-        level.publish(Bool(data=False))
-
     t_walk0 = [0.0]
     speed_m_s = np.array([0.4, 0.2, 0.0])
 
@@ -210,14 +200,15 @@ def test_path_by_long_presses_on_the_button_line(fresh: FakeFusion, tmp_path: Pa
 
     try:
         wait_node_up(fresh, 1, tmp_path)
-        assert fresh.wait_for(lambda: level.get_subscription_count() > 0), node_output(tmp_path)
+        line = fresh.sim_line()
+        assert fresh.wait_for(lambda: line.get_subscription_count() > 0), node_output(tmp_path)
         t_walk0[0] = time.time() + 1e9  # still until the path runs
         fresh.tip_of_t = walk
-        hold(1.2)
+        fresh.hold_sim_button(1.5)
         assert fresh.wait_for(lambda: len(fresh.paths) >= 1), node_output(tmp_path)
         t_walk0[0] = time.time()
         assert fresh.wait_for(lambda: len(fresh.points) >= 15), node_output(tmp_path)
-        hold(1.2)
+        fresh.hold_sim_button(1.5)
         # the final path is published on stop; the points stop coming
         assert fresh.wait_for(
             lambda: "stopped" in node_output(tmp_path), timeout_s=30
@@ -226,7 +217,6 @@ def test_path_by_long_presses_on_the_button_line(fresh: FakeFusion, tmp_path: Pa
     finally:
         stop(button)
         stop(node)
-        fresh.node.destroy_publisher(level)
     rows = csv_rows(log_dir)
     path = fresh.paths[-1]
     assert len(rows) >= 15

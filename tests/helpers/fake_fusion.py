@@ -18,8 +18,10 @@ import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseWithCovarianceStamped
 from nav_msgs.msg import Path
+from rclpy.duration import Duration
 from rclpy.executors import MultiThreadedExecutor
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import Joy
 
 from rtsins_msgs.msg import ButtonEvent, FilterStatus, MeasuredPoint
 
@@ -44,6 +46,8 @@ class FakeFusion:
         # latest /diagnostics of each status name: (message, key -> value)
         self.diagnostics: dict[str, tuple[str, dict[str, str]]] = {}
         self._lock = threading.Lock()
+        self.sim_line_pubs: dict[str, Any] = {}
+        self._last_release_ns: dict[str, int] = {}
         self._rng = np.random.default_rng(3)
         n = self.node
         self.tip_pub = n.create_publisher(PoseWithCovarianceStamped, "/fusion/tip_covariance", 50)
@@ -108,6 +112,30 @@ class FakeFusion:
         msg.kind = kind
         msg.duration_s = 0.2 if kind == ButtonEvent.SHORT_PRESS else 1.5
         self.button_pub.publish(msg)
+
+    def sim_line(self, topic: str = "/button_node/sim_line") -> Any:
+        """Return the publisher of the button node's stand-in line (created once)."""
+        if topic not in self.sim_line_pubs:
+            self.sim_line_pubs[topic] = self.node.create_publisher(Joy, topic, RELIABLE)
+        return self.sim_line_pubs[topic]
+
+    def hold_sim_button(self, held_s: float, topic: str = "/button_node/sim_line") -> None:
+        """Press and release the button node's stand-in line, stamped in the past.
+
+        The stamps, not DDS delivery, define the press: it lasts exactly ``held_s``.
+        """
+        pub = self.sim_line(topic)
+        # the line's changes must stay in time order: start after the previous release
+        last_ns = self._last_release_ns.get(topic, 0)
+        while (self.node.get_clock().now() - Duration(seconds=held_s + 0.1)).nanoseconds <= last_ns:
+            time.sleep(0.05)
+        now = self.node.get_clock().now()
+        for level, ago_s in ((1, held_s + 0.1), (0, 0.1)):
+            msg = Joy(buttons=[level])
+            stamp = now - Duration(seconds=ago_s)
+            msg.header.stamp = stamp.to_msg()
+            pub.publish(msg)
+        self._last_release_ns[topic] = stamp.nanoseconds
 
     def call(self, srv_type: Any, name: str, request: Any, timeout_s: float = 60.0) -> Any:
         """Call a service and wait for its response (None on timeout)."""

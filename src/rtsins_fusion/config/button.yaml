@@ -1,7 +1,8 @@
 # Parameters of button_node (defaults; the node declares the same values).
 button_node:
   ros__parameters:
-    backend: "gpiod"         # gpiod (Raspberry Pi, libgpiod v2) | sim (~/sim_level, std_msgs/Bool)
+    backend: "gpiod"         # gpiod (Raspberry Pi, libgpiod v2) | sim (~/sim_line, sensor_msgs/Joy)
+    sim_button_index: 0      # sim: buttons[index] of the Joy message is the line's level
     chip: "/dev/gpiochip0"   # 40-pin header of a Raspberry Pi 4/5 on current kernels
     line: "17"               # offset (BCM number) or line name, e.g. "GPIO17"
     active_low: true         # button between the pin and GND ...

@@ -8,9 +8,11 @@ Backends (parameter ``backend``):
     (:class:`rtsins_fusion.button.gpiod_line.GpiodButtonLine`): edge events with the kernel's
     timestamps and debounce. A chip that cannot be opened is retried every ``reopen_period_s``.
 ``sim``
-    A stand-in line for machines without GPIO: the level is ``std_msgs/Bool`` on
-    ``~/sim_level`` (True = held down), timestamped on arrival. Everything after the line
-    (debounce, classification, publication) is the same code as for ``gpiod``.
+    A stand-in line for machines without GPIO: ``sensor_msgs/Joy`` on ``~/sim_line``, where
+    ``buttons[sim_button_index]`` is the level (1 = held down) and ``header.stamp`` the time
+    of the change on the host clock (0: taken on arrival). Stamped changes classify exactly
+    however late DDS delivers them; a gamepad through ``joy_node`` works too. Everything after
+    the line (debounce, classification, publication) is the same code as for ``gpiod``.
 
 Publishes ``/pole/button`` and ``/diagnostics`` (presses and rejections).
 """
@@ -24,7 +26,7 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.duration import Duration
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
-from std_msgs.msg import Bool
+from sensor_msgs.msg import Joy
 
 from rtsins_fusion.button.button_logic import Press, PressClassifier, PressConfig, PressKind
 from rtsins_fusion.button.gpiod_line import GpiodButtonLine
@@ -49,6 +51,7 @@ class ButtonNode(Node):
         self.bias = str(p("bias", "pull_up").value)
         self.frame_id = str(p("frame_id", "").value)
         self.reopen_period_s = float(p("reopen_period_s", 2.0).value)
+        self.sim_button_index = int(p("sim_button_index", 0).value)
         config = PressConfig(
             debounce_s=float(p("debounce_s", 0.03).value),
             long_press_s=float(p("long_press_s", 1.0).value),
@@ -73,9 +76,10 @@ class ButtonNode(Node):
                 ) from exc
             self._open_line()
         else:
-            self.create_subscription(Bool, "~/sim_level", self._on_sim_level, BUTTON_QOS)
+            self.create_subscription(Joy, "~/sim_line", self._on_sim_line, BUTTON_QOS)
             self.get_logger().info(
-                f"sim backend: publish std_msgs/Bool on {self.resolve_topic_name('~/sim_level')}"
+                f"sim backend: sensor_msgs/Joy on {self.resolve_topic_name('~/sim_line')}, "
+                f"buttons[{self.sim_button_index}] = level"
             )
         self.create_timer(poll_period_s, self._on_poll)
         self.create_timer(1.0, self._publish_diagnostics)
@@ -100,8 +104,20 @@ class ButtonNode(Node):
         self.classifier = PressClassifier(self.classifier.config, pressed=self.line.pressed())
         self.get_logger().info(f"reading the button on {self.line.description}")
 
-    def _on_sim_level(self, msg: Bool) -> None:
-        self._publish(self.classifier.edge(time.monotonic(), bool(msg.data)))
+    def _on_sim_line(self, msg: Joy) -> None:
+        if len(msg.buttons) <= self.sim_button_index:
+            self.counters["rejected sim messages without the button"] += 1
+            return
+        now_mono_s = time.monotonic()
+        stamp_ns = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+        if stamp_ns == 0:
+            t_mono_s = now_mono_s
+        else:
+            # the change on the host clock, moved to the classifier's monotonic timebase
+            age_s = (self.get_clock().now().nanoseconds - stamp_ns) * 1e-9
+            t_mono_s = now_mono_s - max(age_s, 0.0)
+        pressed = bool(msg.buttons[self.sim_button_index])
+        self._publish(self.classifier.edge(t_mono_s, pressed))
 
     def _on_poll(self) -> None:
         presses: list[Press] = []
