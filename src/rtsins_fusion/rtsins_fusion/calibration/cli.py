@@ -101,7 +101,7 @@ def cmd_mounting(args: argparse.Namespace) -> int:
     rep = detect_static_windows(rec.t_s, rec.accel_m_s2, rec.gyro_rad_s,
                                 min_duration_s=args.min_duration)
     print(rep.summary())
-    prism, f_b, cov_f, used = [], [], [], 0
+    prism, f_b, cov_f, raw_means, used = [], [], [], [], 0
     m = FLU_FRD @ calib["M"]
     for pose in rep.poses:
         sel = (t_rts >= pose.t_start_s) & (t_rts <= pose.t_end_s)
@@ -111,10 +111,23 @@ def cmd_mounting(args: argparse.Namespace) -> int:
         prism.append(p_rts[sel, :2].mean(axis=0))
         f_b.append(m @ (pose.mean_m_s2 - calib["bias"]))  # calibrated, FLU -> FRD
         cov_f.append(m @ pose.cov_mean_m2_s4 @ m.T)
+        raw_means.append(pose.mean_m_s2)
         used += 1
+    jac = cov_cal = None
+    if args.propagate_calibration and used and "covariance" in calib:
+        p9 = np.zeros(9)
+        for i, (name, unit) in enumerate(zip(am.PARAM_NAMES, cf._UNITS, strict=True)):
+            p9[i] = calib["parameters"].get(name + unit, 0.0)
+        raw = np.array(raw_means)
+        if calib.get("frame_of_parameters", "imu_link") == "imu_link":
+            jac = np.einsum("ij,kju->kiu", FLU_FRD, am.force_jacobians(calib["model"], p9, raw))
+        else:  # parameters of FRD axes act on FRD raw readings
+            jac = am.force_jacobians(calib["model"], p9, raw @ FLU_FRD)
+        cov_cal = np.asarray(calib["covariance"], dtype=float)
     res = estimate_mounting(np.array(prism).reshape(-1, 2), np.array(args.ground), np.array(f_b),
                             np.array(cov_f), args.pole_length, args.sigma_prism_mm * 1e-3,
-                            args.sigma_ground_mm * 1e-3, args.alpha)
+                            args.sigma_ground_mm * 1e-3, args.alpha, calib_jacobians=jac,
+                            calib_cov=cov_cal)
     g = res.mounting_rad / GON
     s = res.sigmas_rad / GON
     print(f"mounting from {used} positions: phi_pb = {g[0]:.4f} ± {s[0]:.4f} gon, theta_pb = "
@@ -271,6 +284,10 @@ def build_parser() -> argparse.ArgumentParser:
     m.add_argument("--sigma-ground-mm", type=float, default=1.0)
     m.add_argument("--min-duration", type=float, default=3.0)
     m.add_argument("--alpha", type=float, default=0.05)
+    m.add_argument("--no-propagate-calibration", dest="propagate_calibration",
+                   action="store_false",
+                   help="treat the triad calibration as exact (as the paper); by default its "
+                        "covariance enters the mounting's stochastic model")
     m.add_argument("--out", default="mounting.yaml")
     m.set_defaults(func=cmd_mounting)
     n = sub.add_parser("noise", help="IMU noise by Allan deviation of a static recording")
