@@ -22,7 +22,7 @@ from rtsins_fusion.core.alignment import StaticDetector, bank_state, log_likelih
 from rtsins_fusion.core.config import FusionConfig
 from rtsins_fusion.core.filter import BatchEKF, FilterInputError
 from rtsins_fusion.core.frames import matrix_to_quaternion
-from rtsins_fusion.core.testing import bias_test, levels_for, tested_update
+from rtsins_fusion.core.testing import EpochResult, bias_test, levels_for, tested_update
 from rtsins_fusion.core.tip import tilt_angle, tip_point
 from rtsins_fusion.core.types import FusionOutput, ImuSample, RtsObservation, UpdateReport
 
@@ -45,34 +45,47 @@ def rts_measurement(
 def rts_update(
     ekf: BatchEKF, p_obs: np.ndarray, sigma: np.ndarray, distance_valid: bool,
     config: FusionConfig, testing: bool,
-) -> tuple[object, np.ndarray, np.ndarray, tuple[str, ...], dict[str, np.ndarray]]:
-    """One RTS epoch on every member of ``ekf`` with the configured model and tests.
+) -> tuple[EpochResult, tuple[str, ...], dict[str, np.ndarray]]:
+    """One tested RTS epoch on every member of ``ekf`` with the configured model.
 
-    Returns the batched :class:`~rtsins_fusion.core.testing.EpochResult`, the innovations,
-    their covariance, the observation names and the extra cartesian tests (B12-B14).
+    Parameters
+    ----------
+    ekf
+        The filters (N members).
+    p_obs, sigma
+        Observed ``[R, zeta, D]`` and their SDs, (3,) for all members or (N, 3) per member.
+    distance_valid
+        False for an angles-only epoch (spherical model only).
+    config, testing
+        Model, test levels; ``testing`` False computes the tests without eliminating.
+
+    Returns
+    -------
+    The batched :class:`~rtsins_fusion.core.testing.EpochResult`, the observation names and,
+    for the cartesian model, the xy group test (F-eq B12-B13) and the distance-bias test
+    (F-eq B14).
     """
     n = ekf.n
     p = np.broadcast_to(p_obs, (n, 3)).copy()
+    sig = np.broadcast_to(sigma, (n, 3))
     extra: dict[str, np.ndarray] = {}
     if config.model == "spherical":
         d, H, _ = obs.spherical_model(ekf.C, ekf.r, config.lever_arm, p)
         rows = [0, 1, 2] if distance_valid else [0, 1]
         d, H = d[:, rows], H[:, rows]
-        R = np.broadcast_to(np.diag(sigma[rows] ** 2), (n, len(rows), len(rows)))
+        R = sig[:, rows, None] ** 2 * np.eye(len(rows))
         names = tuple(obs.SPHERICAL_NAMES[i] for i in rows)
     else:
-        r_obs, R = obs.cartesian_observation(p, np.broadcast_to(sigma, (n, 3)))
+        r_obs, R = obs.cartesian_observation(p, sig)
         d, H = obs.cartesian_model(ekf.C, ekf.r, config.lever_arm, r_obs)
         names = obs.CARTESIAN_NAMES
     res = tested_update(ekf, d, H, R, config.alpha0, config.beta, testing)
     if config.model == "cartesian":
-        hz, zen = p_obs[0], p_obs[1]
         E_xy = np.array([[1.0, 0.0], [0.0, 1.0], [0.0, 0.0]])  # F-eq B13
-        E_d = np.array([[math.sin(zen) * math.cos(hz)], [math.sin(zen) * math.sin(hz)],
-                        [-math.cos(zen)]])  # F-eq B14: the unit line of sight
+        E_d = obs.xi_inv_jacobian(p)[:, :, 2:3]  # F-eq B14: the unit line of sight
         extra["group_xy"] = bias_test(res.d, res.D_inv, E_xy)
         extra["distance_bias"] = bias_test(res.d, res.D_inv, E_d)
-    return res, d, R, names, extra
+    return res, names, extra
 
 
 class FusionPipeline:
@@ -266,7 +279,7 @@ class FusionPipeline:
         p, sig = rts_measurement(ob, c)
         aligning = self.phase == "aligning"
         try:
-            res, _d, _R, names, extra = rts_update(
+            res, names, extra = rts_update(
                 self._ekf, p, sig, ob.distance_valid, c, c.testing_enabled and not aligning
             )
         except (FilterInputError, np.linalg.LinAlgError):

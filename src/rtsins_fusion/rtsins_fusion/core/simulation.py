@@ -491,6 +491,7 @@ def monte_carlo(
     initial error, RTS/GNSS noise and IMU noise), so a run can be replayed through the
     pipeline. Filters start at t = 0 at the truth less an error drawn from P0.
     """
+    from rtsins_fusion.core.pipeline import rts_update
     from rtsins_fusion.core.testing import tested_update
 
     cfg = config or scn.fusion_config(model=model, testing_enabled=testing)
@@ -546,7 +547,7 @@ def monte_carlo(
         j = ev.index
         if kind == "rts":
             p, sig = synth_rts(tr_ev.prism_m[j][None], rts_noise[:, j], cfg)
-            (res,) = _rts_batch(f, p, sig, cfg, testing)
+            res, _, _ = rts_update(f, p, sig, True, cfg, testing)
         else:
             pos = tr_ev.prism_m[j][None] + gnss_noise[:, j, :3] @ Lp.T
             vel = tr_ev.prism_v_m_s[j][None] + gnss_noise[:, j, 3:] @ Lv.T
@@ -571,18 +572,3 @@ def monte_carlo(
     events = [Event(float(te), kind, j) for j, te in enumerate(t_ev)]
     run_batch(ekf, t, imu_block, events, on_event, block=block)
     return MonteCarloResult(t_ev, err, sd, nees, lom_rej, mdb_out, n)
-
-
-def _rts_batch(f: BatchEKF, p: np.ndarray, sig: np.ndarray, cfg: FusionConfig, testing: bool):
-    """RTS update with per-run observations (the pipeline's rts_update takes one)."""
-    from rtsins_fusion.core.testing import tested_update
-
-    n = f.n
-    if cfg.model == "spherical":
-        d, H, _ = obs.spherical_model(f.C, f.r, cfg.lever_arm, p)
-        R = sig[:, :, None] ** 2 * np.eye(3)
-    else:
-        r_obs, R = obs.cartesian_observation(p, sig)
-        d, H = obs.cartesian_model(f.C, f.r, cfg.lever_arm, r_obs)
-    return (tested_update(f, d, H, np.broadcast_to(R, (n, 3, 3)), cfg.alpha0, cfg.beta,
-                          testing),)

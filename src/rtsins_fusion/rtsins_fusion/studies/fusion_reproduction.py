@@ -38,7 +38,7 @@ from rtsins_fusion.core.frames import (
     rot_z,
     wrap_pi,
 )
-from rtsins_fusion.core.pipeline import FusionPipeline
+from rtsins_fusion.core.pipeline import FusionPipeline, rts_update
 from rtsins_fusion.core.simulation import (
     Event,
     MonteCarloResult,
@@ -173,17 +173,15 @@ def _covariance_runs(
 
     def on_event(f, ev: Event) -> None:
         j = ev.index
+        if j == prior_j:
+            out["prior"] = (f.P.copy(), f.C.copy(), f.r.copy(), ev.t_s)
         if kind == "rts":
             p = obs.xi(prism[j])
             sig = obs.rts_sigmas(p, cfg.sigma_distance_m, cfg.sigma_angle_rad, cfg.sigma_atr_m)
-            d, H, _ = obs.spherical_model(f.C, f.r, cfg.lever_arm, p)
-            R = sig[:, :, None] ** 2 * np.eye(3)
+            rts_update(f, p, sig, True, cfg, False)
         else:
             d, H = obs.gnss_model(f.C, f.r, f.v, f.omega_b, cfg.lever_arm, prism[j], prism_v[j])
-            R = R_gnss
-        if j == prior_j:
-            out["prior"] = (f.P.copy(), f.C.copy(), f.r.copy(), ev.t_s)
-        tested_update(f, d, H, R, cfg.alpha0, cfg.beta, False)
+            tested_update(f, d, H, R_gnss, cfg.alpha0, cfg.beta, False)
 
     k_eval = round(t_eval_s * scenarios[0].imu_rate_hz)
 
