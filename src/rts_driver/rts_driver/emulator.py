@@ -242,8 +242,8 @@ class TS16Model:
             now = time.gmtime(t_rx)
             return (
                 (
-                    f"0,{now.tm_year},'{now.tm_mon:02X}','{now.tm_mday:02X}',"
-                    f"'{now.tm_hour:02X}','{now.tm_min:02X}','{now.tm_sec:02X}'"
+                    f"0,{now.tm_year},'{now.tm_mon:02x}','{now.tm_mday:02x}',"
+                    f"'{now.tm_hour:02x}','{now.tm_min:02x}','{now.tm_sec:02x}'"
                 ),
                 0.0,
                 None,

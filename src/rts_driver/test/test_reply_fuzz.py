@@ -214,3 +214,15 @@ def test_clock_model_takes_any_pairs(pairs: list[tuple[float, float]]) -> None:
     for instrument_s, host_s in pairs:
         model.add(instrument_s, host_s)
     assert model.fit.n_pairs <= len(pairs)
+
+
+def test_huge_number_field_does_not_escape_geocompy(
+    fuzz_session: tuple[GeoComSession, Responder, TrackingDriver],
+) -> None:
+    # geocompy 1.0.0 converts the TrId with int() outside its try: > 4300 digits raise
+    session, responder, driver = fuzz_session
+    responder.mutate = lambda _reply: b"%R1P,0," + b"9" * 5000 + b":0,1.0,1.5,0,0,0,0,20.0,1.0"
+    raw = session.measure()
+    assert raw.return_code == rc.GRC_COM_FAILED
+    assert driver.handle_reply(raw, 1) is None
+    session.recover_link()
