@@ -102,9 +102,11 @@ class BatchEKF:
         self.omega_ie_l = None if omega_ie_l is None else np.asarray(omega_ie_l, dtype=float)
         self._q_diag = noise.q_diag()
         self._diag = np.arange(N_STATES)
-        # preallocated system matrix of the single-filter fast path (F-eq 5)
-        self._F = np.zeros((N_STATES, N_STATES))
-        self._F[POS, VEL] = np.eye(3)
+        # preallocated buffers of the single-filter fast path (T = I + F dt, F-eq 5-7)
+        self._T = np.eye(N_STATES)
+        self._TP = np.empty((N_STATES, N_STATES))
+        self._dt_cached = math.nan
+        self._qdt = self._q_diag * 0.0
         # bias-corrected rate of the last prediction (GNSS velocity model, F-eq 11)
         self.omega_b = np.zeros((n, 3))
 
@@ -184,8 +186,8 @@ class BatchEKF:
     def _predict_one(self, gyro: list[float], accel: list[float], dt: float) -> None:
         """The same step as the batched path for N = 1, in plain floats (the hot path).
 
-        3-vectors and 3x3 products in Python floats, the covariance with two 15x15 products
-        into a preallocated F: ``T P T^T = TP + dt (TP) F^T`` with ``TP = P + dt F P``.
+        3-vectors and 3x3 products in Python floats; the covariance as ``T P T^T`` with two
+        15x15 products into preallocated buffers.
         """
         bg = self.bg[0].tolist()
         ba = self.ba[0].tolist()
@@ -224,22 +226,30 @@ class BatchEKF:
         nvx, nvy, nvz = vx + dt * (lx + gx), vy + dt * (ly + gy), vz + dt * (lz + gz)
         rx, ry, rz = self.r[0].tolist()
         h = 0.5 * dt
-        C_old = self.C[0].copy()
         self.C[0] = ((n00, n01, n02), (n10, n11, n12), (n20, n21, n22))
         self.v[0] = (nvx, nvy, nvz)
         self.r[0] = (rx + h * (vx + nvx), ry + h * (vy + nvy), rz + h * (vz + nvz))
         self.omega_b[0] = (wx, wy, wz)
-        F = self._F
-        F[ATT, BG] = -C_old
-        F[VEL, BA] = -C_old
-        F[VEL, ATT] = ((0.0, lz, -ly), (-lz, 0.0, lx), (ly, -lx, 0.0))  # -[f_l]x
+        # T = I + F dt (F-eq 5-7), written into its preallocated buffer block by block
+        T = self._T
+        mc = ((-dt * c00, -dt * c01, -dt * c02), (-dt * c10, -dt * c11, -dt * c12),
+              (-dt * c20, -dt * c21, -dt * c22))
+        T[ATT, BG] = mc
+        T[VEL, BA] = mc
+        T[VEL, ATT] = ((0.0, dt * lz, -dt * ly), (-dt * lz, 0.0, dt * lx),
+                       (dt * ly, -dt * lx, 0.0))  # -[f_l]x dt
+        if dt != self._dt_cached:
+            T[POS, VEL] = dt * np.eye(3)
+            self._qdt = self._q_diag * dt
+            self._dt_cached = dt
+        if not self.P.flags.c_contiguous:  # the diagonal view below needs it
+            self.P = np.ascontiguousarray(self.P)
         P = self.P[0]
-        TP = P + dt * (F @ P)
-        Pn = TP + dt * (TP @ F.T)
-        Pn += Pn.T
-        Pn *= 0.5
-        Pn[self._diag, self._diag] += self._q_diag * dt
-        self.P[0] = Pn
+        np.matmul(T, P, out=self._TP)
+        np.matmul(self._TP, T.T, out=P)
+        P += P.T  # numpy buffers the overlapping transpose
+        P *= 0.5
+        P.ravel()[:: N_STATES + 1] += self._qdt
         self.t_s += dt
 
     # ------------------------------------------------------------------ update
