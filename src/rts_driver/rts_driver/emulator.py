@@ -551,7 +551,10 @@ class EmulatorServer:
         self.running = True
         self.control: socket.socket | None = None
         self.control_clients: dict[int, tuple[socket.socket, bytearray]] = {}
-        self.stdin_open = True
+        try:
+            self.stdin_open = not sys.stdin.closed and sys.stdin.fileno() >= 0
+        except (AttributeError, ValueError, OSError):
+            self.stdin_open = False  # started without a stdin at all
         self.replies = 0
         if control_path is not None:
             with contextlib.suppress(FileNotFoundError):

@@ -8,9 +8,11 @@ Recovery, in the order the loop checks it:
 - port lost (I/O error, hang-up, peer closed) or ``timeouts_before_reconnect`` timeouts in a
   row: close, reconnect with exponential back-off, set up and acquire again;
 - timeout or garbled reply: drain the input so the next reply is in step;
-- lock lost (MOT_ReadLockStatus != locked, polled at ``lock_poll_interval_s`` and right after a
-  reply without distance) or ``lock_loss_run`` replies in a row without distance: PowerSearch
-  around the last tracked direction, FineAdjust, LockIn, restart the EDM; with back-off.
+- lock lost (MOT_ReadLockStatus says locked out; polled every ``lock_poll_interval_s``, at once
+  on the first reply without distance and every 0.2 s while they go on): PowerSearch around
+  the last tracked direction, FineAdjust, LockIn, restart the EDM; with back-off;
+- ``lock_loss_run`` replies in a row without distance while still locked: restart the EDM
+  (TMC_DoMeasure); after two restarts without a distance, treat it as a lost lock.
 """
 
 from __future__ import annotations
