@@ -77,3 +77,7 @@ def test_small_monte_carlo_is_consistent_within_loose_bounds():
     anees = r.nees[:, sel].mean(axis=0)
     lo, hi = stats.chi2.ppf([0.005, 0.995], 15 * n) / n
     assert np.mean((anees > lo) & (anees < hi)) > 0.8
+    # the LOM of the running filter rejects at about its alpha (1.0 %) under H0
+    rate = r.lom_rejected[:, sel].mean()
+    n_ep = r.lom_rejected[:, sel].size
+    assert abs(rate - 0.01) < 4 * np.sqrt(0.01 * 0.99 / n_ep) + 0.003
