@@ -89,13 +89,14 @@ def test_bad_inputs_are_counted_and_never_reach_the_state(sim):
             out += pl.add_rts(RtsObservation(9.05, math.nan, 1.5, 21.0))
             out += pl.add_rts(RtsObservation(9.05, 0.3, 1.5, -1.0))
             out += pl.add_rts(RtsObservation(9.05, 0.3, 0.0, 21.0))
-            n_bad = 7
+            out += pl.add_rts(RtsObservation(60.0, 0.3, 1.5, 21.0))  # clock far ahead
+            n_bad = 8
         for o in [o for o in sim.rts if s.t_s - 1 / 400 < o.t_s <= s.t_s]:
             out += pl.add_rts(o)
     out += pl.flush()
     r = pl.rejected
     assert r["imu_nonfinite"] == 2 and r["imu_stale"] == 1 and r["rts_stale"] == 1
-    assert r["rts_nonfinite"] == 2 and r["rts_bad_geometry"] == 1
+    assert r["rts_nonfinite"] == 2 and r["rts_bad_geometry"] == 1 and r["rts_future"] == 1
     assert sum(r.values()) - r["rts_before_alignment"] == n_bad
     assert np.allclose(out[-1].position_m, out_ref[-1].position_m, atol=1e-9)
 

@@ -60,6 +60,7 @@ class FusionConfig:
     # pipeline
     reorder_buffer_s: float = 0.1
     max_imu_gap_s: float = 0.05
+    max_rts_lead_s: float = 1.0
     static_window_s: float = 1.0
     static_accel_tol_m_s2: float = 0.05
     static_gyro_tol_rad_s: float = 0.5 * DEG

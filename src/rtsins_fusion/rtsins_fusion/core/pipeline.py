@@ -116,6 +116,7 @@ class FusionPipeline:
         self._heap: list[tuple[float, int, int, object]] = []
         self._seq = count()
         self._newest_s = -math.inf
+        self._newest_imu_s = -math.inf
         self._released_s = -math.inf
         self._last_imu_t: float | None = None
         self._pending_rts: list[RtsObservation] = []
@@ -138,6 +139,7 @@ class FusionPipeline:
                 or not np.all(np.isfinite(g)) or not np.all(np.isfinite(a))):
             self.rejected["imu_nonfinite"] += 1
             return []
+        self._newest_imu_s = max(self._newest_imu_s, float(sample.t_s))
         return self._push(float(sample.t_s), 0, ImuSample(float(sample.t_s), g, a), "imu")
 
     def add_rts(self, ob: RtsObservation) -> list[FusionOutput]:
@@ -152,6 +154,10 @@ class FusionPipeline:
         if ob.distance_valid and not (math.isfinite(ob.slope_distance_m)
                                       and ob.slope_distance_m > 0.0):
             self.rejected["rts_nonfinite"] += 1
+            return []
+        if ob.t_s > self._newest_imu_s + self.config.max_rts_lead_s > -math.inf:
+            # far ahead of the IMU: a clock error, it would hold the buffer open
+            self.rejected["rts_future"] += 1
             return []
         return self._push(float(ob.t_s), 1, ob, "rts")
 
