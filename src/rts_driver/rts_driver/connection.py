@@ -36,7 +36,53 @@ class ReceiveRecord:
     request_bytes: int = 0
 
 
-class StampedSerialConnection(SerialConnection):
+class _Stamping:
+    """What both connections add to geocompy's: stamps, lost-port record, lenient decoding.
+
+    Mixed in before the geocompy class, so ``super()`` reaches its send and receive.
+    """
+
+    eombytes: bytes
+    eoabytes: bytes
+
+    def _init_stamping(self, clock: Clock) -> None:
+        self.clock = clock
+        self.last = ReceiveRecord()
+        self.port_error: BaseException | None = None
+
+    def send_binary(self, data: bytes) -> None:
+        self.last = ReceiveRecord()
+        try:
+            super().send_binary(data)  # type: ignore[misc]
+        except TimeoutError:
+            raise
+        except OSError as exc:  # SerialException and ConnectionError are OSErrors
+            self.port_error = exc
+            raise ConnectionError(f"write failed: {exc}") from exc
+        self.last.send_time_s = self.clock()
+        self.last.request_bytes = len(data) + (
+            0 if data.endswith(self.eombytes) else len(self.eombytes)
+        )
+
+    def receive_binary(self) -> bytes:
+        try:
+            answer: bytes = super().receive_binary()  # type: ignore[misc]
+        except TimeoutError:
+            raise  # an OSError too, but a silent instrument, not a lost port
+        except OSError as exc:
+            self.port_error = exc
+            raise ConnectionError(f"read failed: {exc}") from exc
+        self.last.receive_time_s = self.clock()
+        self.last.n_bytes = len(answer) + len(self.eoabytes)
+        return answer
+
+    def exchange(self, cmd: str) -> str:
+        # bytes outside ASCII become U+FFFD, so geocompy reports COM_CANT_DECODE
+        data = cmd.encode("ascii", "ignore")
+        return self.exchange_binary(data).decode("ascii", "replace")  # type: ignore[attr-defined]
+
+
+class StampedSerialConnection(_Stamping, SerialConnection):
     """A geocompy serial connection (USB, RS232, Bluetooth SPP) with receive stamps.
 
     Parameters
@@ -48,40 +94,8 @@ class StampedSerialConnection(SerialConnection):
     """
 
     def __init__(self, port: serial.Serial, clock: Clock = time.time) -> None:
-        super().__init__(port)
-        self.clock = clock
-        self.last = ReceiveRecord()
-        self.port_error: BaseException | None = None
-
-    def send_binary(self, data: bytes) -> None:
-        self.last = ReceiveRecord()
-        try:
-            super().send_binary(data)
-            self.last.send_time_s = self.clock()
-            self.last.request_bytes = len(data) + (
-                0 if data.endswith(self.eombytes) else len(self.eombytes)
-            )
-        except TimeoutError:
-            raise
-        except (serial.SerialException, OSError) as exc:
-            self.port_error = exc
-            raise ConnectionError(f"serial write failed: {exc}") from exc
-
-    def receive_binary(self) -> bytes:
-        try:
-            answer = super().receive_binary()
-        except TimeoutError:
-            raise  # an OSError too, but a silent instrument, not a lost port
-        except (serial.SerialException, OSError) as exc:
-            self.port_error = exc
-            raise ConnectionError(f"serial read failed: {exc}") from exc
-        self.last.receive_time_s = self.clock()
-        self.last.n_bytes = len(answer) + len(self.eoabytes)
-        return answer
-
-    def exchange(self, cmd: str) -> str:
-        # bytes outside ASCII become U+FFFD, so geocompy reports COM_CANT_DECODE
-        return self.exchange_binary(cmd.encode("ascii", "ignore")).decode("ascii", "replace")
+        SerialConnection.__init__(self, port)
+        self._init_stamping(clock)
 
     def flush_input(self) -> None:
         """Drop whatever is in the receive buffer (late or partial replies)."""
@@ -98,7 +112,7 @@ class StampedSerialConnection(SerialConnection):
             super().close()
 
 
-class StampedSocketConnection(SocketConnection):
+class StampedSocketConnection(_Stamping, SocketConnection):
     """A geocompy TCP connection (the TS16's WLAN) with receive stamps.
 
     Parameters
@@ -110,47 +124,17 @@ class StampedSocketConnection(SocketConnection):
     """
 
     def __init__(self, sock: socket.socket, clock: Clock = time.time) -> None:
-        super().__init__(sock)
-        self.clock = clock
-        self.last = ReceiveRecord()
-        self.port_error: BaseException | None = None
+        SocketConnection.__init__(self, sock)
+        self._init_stamping(clock)
 
     def _receive_chunked(self) -> bytes:
         while self.eoabytes not in self._receiver_buffer:
             data = self.socket.recv(self._chunk)
             if not data:
                 # geocompy would loop on a closed peer; a closed peer is a lost port
-                self.port_error = ConnectionResetError("peer closed the connection")
-                raise self.port_error
+                raise ConnectionResetError("peer closed the connection")
             self._receiver_buffer += data
         return super()._receive_chunked()
-
-    def send_binary(self, data: bytes) -> None:
-        self.last = ReceiveRecord()
-        try:
-            super().send_binary(data)
-            self.last.send_time_s = self.clock()
-            self.last.request_bytes = len(data) + (
-                0 if data.endswith(self.eombytes) else len(self.eombytes)
-            )
-        except ConnectionError as exc:
-            self.port_error = exc
-            raise
-
-    def receive_binary(self) -> bytes:
-        try:
-            answer = super().receive_binary()
-        except TimeoutError:
-            raise
-        except ConnectionError as exc:
-            self.port_error = exc
-            raise
-        self.last.receive_time_s = self.clock()
-        self.last.n_bytes = len(answer) + len(self.eoabytes)
-        return answer
-
-    def exchange(self, cmd: str) -> str:
-        return self.exchange_binary(cmd.encode("ascii", "ignore")).decode("ascii", "replace")
 
     def flush_input(self) -> None:
         """Drop buffered and pending bytes without blocking."""
