@@ -9,37 +9,39 @@ from __future__ import annotations
 
 import numpy as np
 
-FLU_FRD = np.diag([1.0, -1.0, -1.0])
+from rtsins_fusion.core import frames
+
+FLU_FRD = np.diag(frames.FLIP_YZ)
 # C-eq 10: n-frame (NED) components to the t-frame (ENU)
 R_N_T = np.array([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])
 
 
 def flu_to_frd(v: np.ndarray) -> np.ndarray:
     """FLU vectors (rows) to FRD; the same diagonal maps back (REP-103 boundary)."""
-    return np.asarray(v) @ FLU_FRD
+    return frames.flu_to_frd(np.asarray(v))
 
 
 def c1(phi: float) -> np.ndarray:
-    """Elementary rotation about x (C-eq A1)."""
-    c, s = np.cos(phi), np.sin(phi)
-    return np.array([[1.0, 0.0, 0.0], [0.0, c, s], [0.0, -s, c]])
+    """Elementary rotation C1 about x (C-eq A1); the core's rot_x transposed."""
+    return frames.rot_x(phi).T
 
 
 def c2(theta: float) -> np.ndarray:
-    """Elementary rotation about y (C-eq A1)."""
-    c, s = np.cos(theta), np.sin(theta)
-    return np.array([[c, 0.0, -s], [0.0, 1.0, 0.0], [s, 0.0, c]])
+    """Elementary rotation C2 about y (C-eq A1)."""
+    return frames.rot_y(theta).T
 
 
 def c3(psi: float) -> np.ndarray:
-    """Elementary rotation about z (C-eq A1)."""
-    c, s = np.cos(psi), np.sin(psi)
-    return np.array([[c, s, 0.0], [-s, c, 0.0], [0.0, 0.0, 1.0]])
+    """Elementary rotation C3 about z (C-eq A1)."""
+    return frames.rot_z(psi).T
 
 
 def dcm_to_ref(phi: float, theta: float, psi: float = 0.0) -> np.ndarray:
-    """C_alpha^beta = C3(psi)^T C2(theta)^T C1(phi)^T, object to reference frame (C-eq A2/A3)."""
-    return c3(psi).T @ c2(theta).T @ c1(phi).T
+    """C_alpha^beta = C3(psi)^T C2(theta)^T C1(phi)^T, object to reference frame (C-eq A2/A3).
+
+    The same matrix as the core's ``euler_to_matrix`` (Rz Ry Rx).
+    """
+    return frames.euler_to_matrix(phi, theta, psi)
 
 
 def level(f_b_m_s2: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

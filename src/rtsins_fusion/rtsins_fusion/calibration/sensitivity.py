@@ -19,6 +19,7 @@ from tqdm import tqdm
 
 from rtsins_fusion.calibration.accel_models import PARAM_NAMES, simulate_raw
 from rtsins_fusion.calibration.leveling import dcm_to_ref
+from rtsins_fusion.core.frames import euler_to_matrix
 
 GON = np.pi / 200.0
 LEVELING_INPUTS = (*PARAM_NAMES, "f_x", "f_y", "f_z")
@@ -65,23 +66,12 @@ def leveling_model(x: np.ndarray) -> np.ndarray:
     return _roll_pitch(_calibrate_rows(x))
 
 
-def _rot_rows(phi: np.ndarray, theta: np.ndarray, psi: np.ndarray) -> np.ndarray:
-    """C_b^n(phi, theta, psi) = C3^T C2^T C1^T for arrays of angles (C-eq A2)."""
-    cf, sf, ct, st, cp, sp = (np.cos(phi), np.sin(phi), np.cos(theta), np.sin(theta),
-                              np.cos(psi), np.sin(psi))
-    return np.stack([
-        np.stack([ct * cp, -cf * sp + sf * st * cp, sf * sp + cf * st * cp], -1),
-        np.stack([ct * sp, cf * cp + sf * st * sp, -sf * cp + cf * st * sp], -1),
-        np.stack([-st, sf * ct, cf * ct], -1),
-    ], -2)
-
-
 def pole_model(x: np.ndarray, pole_length_m: float) -> np.ndarray:
     """A_2 (C-eq 19): pole components (n, e, d) [m] of C-eq 9 for sample rows."""
     rp = _roll_pitch(_calibrate_rows(x[:, :12]))
-    c_bn = _rot_rows(rp[:, 0], rp[:, 1], x[:, 12])
+    c_bn = euler_to_matrix(rp[:, 0], rp[:, 1], x[:, 12])
     zero = np.zeros(len(x))
-    c_bp = _rot_rows(x[:, 13], x[:, 14], zero)  # C_b^p(phi_pb, theta_pb)
+    c_bp = euler_to_matrix(x[:, 13], x[:, 14], zero)  # C_b^p(phi_pb, theta_pb)
     l_b = c_bp[:, 2, :] * pole_length_m  # C_p^b l^p = (C_b^p)^T l^p = third row of C_b^p
     return np.einsum("nij,nj->ni", c_bn, l_b)
 
