@@ -61,7 +61,7 @@ def faulty_bag(path: Path) -> None:
 
 def launch(bag: Path, params: Path, record: Path) -> str:
     proc = subprocess.run(
-        [sys.executable, "-m", "rtsins_fusion.launcher", "replay", f"bag:={bag}", "rate:=2.0",
+        [sys.executable, "-m", "rtsins_fusion.launcher", "replay", f"bag:={bag}",
          f"fusion_params:={params}", "record:=true", f"record_path:={record}", "subscribers:=2"],
         capture_output=True, text=True, timeout=180, env=domain_env(),
     )

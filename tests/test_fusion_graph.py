@@ -93,9 +93,11 @@ def test_live_replay_aligns_and_finds_the_ground_point(run: dict) -> None:
 def test_live_replay_and_offline_agree(run: dict) -> None:
     live = by_stamp(run["live"], "/fusion/tip")
     offline = by_stamp(run["offline_bag"], "/fusion/tip")
-    assert len(live) > 300
-    # offline also flushes the reorder buffer at the end of the bag; live stops before that
-    expected = {t for t in offline if t <= max(live)}
+    assert len(live) > 0.9 * len(offline)
+    # every live output is an offline one, and none is missing in between (a recorder that
+    # matched the fusion's publishers late may miss the first few; offline also flushes the
+    # reorder buffer at the end, which a live node never does)
+    expected = {t for t in offline if min(live) <= t <= max(live)}
     assert set(live) == expected, (
         f"{len(set(live) - expected)} outputs only live, {len(expected - set(live))} only offline")
     worst = max(math.dist((live[t].point.x, live[t].point.y, live[t].point.z),

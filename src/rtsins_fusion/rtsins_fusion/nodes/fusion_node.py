@@ -127,6 +127,7 @@ class FusionNode(Node):
             self._pending_rejections[reason] += n
         if self._pending_rejections and time.monotonic() - self._last_rejection_log_s > 1.0:
             self._log_rejections()
+            self._publish_diagnostics()  # report a new problem at once, not at the next tick
 
     def _log_rejections(self) -> None:
         # at most one line a second, but every rejection is in it
