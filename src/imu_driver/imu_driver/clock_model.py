@@ -2,8 +2,10 @@
 
 Frames reach the host late by a delay that is never negative (transmission, USB, scheduling)
 and jitters by milliseconds. The least-delayed frames trace a line ``host = a + b * device``:
-the model keeps the least-delayed sample of each short block and fits offset and drift to
-those minima over a sliding window, so the jitter does not reach the stamps.
+the model keeps the least-delayed sample of each short block, fits the drift to those minima
+over a sliding window and lays the line on the lowest of them (a lower envelope), so the
+jitter does not reach the stamps. What remains is the smallest delay of the path, which no
+data can reveal; calibrate it as a fixed latency.
 """
 
 from __future__ import annotations
@@ -166,7 +168,9 @@ class ClockModel:
             if new_keep.sum() < 2 or (new_keep == keep).all():
                 break
             keep = new_keep
-        self._c0, self._c1 = float(c0), float(c1)
+        # delays are never negative: the line rests on the lowest block minimum, the slope
+        # comes from all of them
+        self._c0, self._c1 = float(c0 + res.min()), float(c1)
         self._residual_s = float(np.std(res[keep]))
 
     def stamp(self, device_s: float) -> float:
