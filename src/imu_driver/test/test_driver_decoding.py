@@ -1,0 +1,75 @@
+"""The driver's message handling on the real capture, and the emulator's motion file path."""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import numpy as np
+
+from imu_driver.driver import DriverConfig, ImuMeasurement, MtiDriver
+from imu_driver.mtdata2 import decode_mtdata2
+from imu_driver.xbus_framing import FrameParser
+
+DATA = Path(__file__).resolve().parents[3].parent / "shared" / "data" / "xsens-mti-g-710"
+STF_START = 123_456_789  # the emulator's default SampleTimeFine of trajectory time 0
+
+
+def test_gnss_messages_with_older_times_are_not_drops() -> None:
+    """Capture 1: 96 IMU messages at 100 Hz, 4 GNSS PVT messages with older SampleTimeFine."""
+    got: list[ImuMeasurement] = []
+    driver = MtiDriver(DriverConfig(port="unused", rate_hz=100), got.append)
+    frames = FrameParser().feed((DATA / "1" / "output.bin").read_bytes())
+    t = 1.8e9
+    for frame in frames:
+        t += 0.01
+        driver._handle(frame, t)
+    assert driver.stats.other_messages == 4
+    assert driver.stats.dropped_samples == 0 and driver.stats.time_jumps == 0
+    assert len(got) == 96
+    # DeltaV / dt equals the Acceleration output of the same message to float32 precision
+    assert abs(got[0].accel_m_s2[1] - (-7.255744934082031)) < 1e-4
+    # the same capture with every third IMU message removed: each removal is one drop
+    driver2 = MtiDriver(DriverConfig(port="unused", rate_hz=100), lambda m: None)
+    imu_index = 0
+    removed = 0
+    for frame in frames:
+        if "delta_v" in decode_mtdata2(frame.data):
+            imu_index += 1
+            if imu_index % 3 == 0 and imu_index < 96:
+                removed += 1
+                continue
+        driver2._handle(frame, t)
+    assert driver2.stats.dropped_samples == removed
+
+
+def test_motion_rows_are_sent_as_they_are_and_clipping_is_flagged(start_emulator,
+                                                                  tmp_path: Path) -> None:
+    n = 4000
+    i = np.arange(n)
+    rows = np.column_stack([i / 400.0, 1e-3 * (i % 97), -2e-3 * (i % 13), 0.5 * np.sin(i / 50),
+                            0.01 * (i % 7), -0.02 * (i % 11), 9.80665 + 0.001 * (i % 5)])
+    rows[i % 500 == 250, 6] = 150.0  # beyond the 10 g range
+    csv = tmp_path / "imu_motion.csv"
+    header = "t_s,gyro_x_rad_s,gyro_y_rad_s,gyro_z_rad_s,accel_x_m_s2,accel_y_m_s2,accel_z_m_s2"
+    np.savetxt(csv, rows, delimiter=",", header=header, comments="", fmt="%.9g")
+    emu = start_emulator("--motion", str(csv), "--t0", f"{time.time() - 1.0:.6f}")
+    got: list[ImuMeasurement] = []
+    driver = MtiDriver(DriverConfig(port=emu.port), got.append)
+    driver.start()
+    deadline = time.monotonic() + 30
+    while len(got) < 1200 and time.monotonic() < deadline:
+        time.sleep(0.05)
+    driver.stop()
+    assert len(got) >= 1200
+    clipped = 0
+    for m in got:
+        k = (m.sample_time_fine - STF_START) // 25
+        row = rows[min(max(k, 0), n - 1)]
+        assert np.allclose(m.gyro_rad_s, row[1:4], atol=2e-4), (k, m.gyro_rad_s, row[1:4])
+        want_accel = np.clip(row[4:7], -98.0665, 98.0665)
+        assert np.allclose(m.accel_m_s2, want_accel, atol=1e-3), (k, m.accel_m_s2, row[4:7])
+        if row[6] > 98.0665:
+            clipped += 1
+            assert m.status_word & (1 << 19) and m.status_word & (1 << 10)  # clip, ClipAccZ
+    assert clipped >= 1 and driver.stats.clipped_samples == clipped
