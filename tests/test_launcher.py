@@ -131,3 +131,31 @@ def test_print_shows_the_commands_of_the_shipped_field_profile() -> None:
     assert "export ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET" in out
     assert "fusion_node --ros-args -r __node:=fusion_node --params-file" in out
     assert "rts_driver_node" not in out  # that one runs on the instrument's host
+
+
+def test_ctrl_c_stops_the_real_replay_graph_cleanly(tmp_path: Path) -> None:
+    """The shipped replay profile, real rclpy nodes: Ctrl-C mid-bag, every node ends cleanly
+    and the recorder closes its bag (metadata written, readable)."""
+    import random
+
+    from rtsins_fusion.bagio.input_bag import write_simulated_bag
+    from rtsins_fusion.bagio.reading import read_topics
+
+    bag, recorded = tmp_path / "input", tmp_path / "recorded"
+    write_simulated_bag(bag, duration_s=30.0)
+    env = dict(os.environ, ROS_DOMAIN_ID=str(random.randint(120, 230)))
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "rtsins_fusion.launcher", "replay", f"bag:={bag}",
+         "record:=true", f"record_path:={recorded}", "subscribers:=2"],
+        stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env,
+    )
+    lines = wait_for_lines(proc, ["phase waiting -> leveling"], timeout_s=90)
+    proc.send_signal(signal.SIGINT)
+    out, _ = proc.communicate(timeout=60)
+    out = "\n".join(lines) + "\n" + out
+    assert proc.returncode == 0, out
+    for name in ("fusion_node", "recorder", "replay"):
+        assert f"{name} ended with code" in out or f"[{name}] {name}:" in out, name
+    assert "[recorder] recorder: closed" in out
+    assert "[fusion_node] fusion_node: stopped after" in out
+    assert read_topics(recorded, ["/imu/data"])["/imu/data"], "the recorded bag is empty"

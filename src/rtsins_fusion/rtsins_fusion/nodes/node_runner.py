@@ -61,6 +61,7 @@ def run_node(make_node: Callable[[], Node], args: list[str] | None = None) -> in
     """
     rclpy.init(args=sys.argv if args is None else args)
     node: Node | None = None
+    executor: Executor | None = None
     code = 0
     try:
         try:
@@ -72,12 +73,21 @@ def run_node(make_node: Callable[[], Node], args: list[str] | None = None) -> in
             executor = make_executor()
             executor.add_node(node)
             # spin_once in a loop: the events executor's spin() does not return on a shut-down
-            # context (Ctrl-C, SIGTERM)
+            # context (Ctrl-C, SIGTERM), and may raise RuntimeError while it shuts down
             while node.context.ok():
-                executor.spin_once(timeout_sec=0.1)
+                try:
+                    executor.spin_once(timeout_sec=0.1)
+                except RuntimeError:
+                    if node.context.ok():
+                        raise
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
+        if executor is not None:
+            try:
+                executor.shutdown(timeout_sec=1.0)
+            except RuntimeError:
+                pass  # the context went first; nothing left to stop
         if node is not None:
             close = getattr(node, "close", None)
             if close is not None:
