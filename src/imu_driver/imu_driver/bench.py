@@ -11,11 +11,14 @@
   after convergence. The error's mean is the latency floor of the host's pty path (never
   observable from the data); ``stamp_error_minus_floor_*`` removes the floor measured in a
   jitter-free run, as a deployment does with its ``latency_s`` parameter.
+- ``node_cpu_share_of_one_core_at_400hz``: the whole ``imu_driver_node`` process (reader,
+  rclpy publish of every sample, diagnostics) against the emulator.
 """
 
 from __future__ import annotations
 
 import json
+import os
 import statistics
 import subprocess
 import sys
@@ -119,12 +122,43 @@ def driver_run(seconds: float, jitter_ms: float,
     }, late
 
 
+def node_cpu(seconds: float = 15.0) -> dict[str, float]:
+    """CPU share of one core that ``imu_driver_node`` needs at 400 Hz against the emulator."""
+    emu = subprocess.Popen([sys.executable, "-m", "imu_driver.emulator"],
+                           stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+    assert emu.stdout is not None and emu.stdin is not None
+    port = emu.stdout.readline().strip()
+    emu.stdout.readline()
+    node = subprocess.Popen([sys.executable, "-m", "imu_driver.node", "--ros-args",
+                             "-p", f"port:={port}"],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    tick_s = 1.0 / os.sysconf("SC_CLK_TCK")
+
+    def cpu_s() -> float:
+        fields = Path(f"/proc/{node.pid}/stat").read_text().rsplit(")", 1)[1].split()
+        return (int(fields[11]) + int(fields[12])) * tick_s
+
+    try:
+        time.sleep(5.0)  # startup and setup
+        c0, t0 = cpu_s(), time.monotonic()
+        time.sleep(seconds)
+        share = (cpu_s() - c0) / (time.monotonic() - t0)
+    finally:
+        node.terminate()
+        node.wait(10)
+        emu.stdin.write("quit\n")
+        emu.stdin.flush()
+        emu.wait(10)
+    return {"node_cpu_share_of_one_core_at_400hz": share}
+
+
 def run(seconds: float = 60.0) -> dict[str, Any]:
     """All figures (about ``1.3 * seconds`` + 10 s)."""
     out: dict[str, Any] = decoder_throughput()
     floor, _ = driver_run(max(seconds / 3, 25.0), 0.0, 0.0)
     figures, late = driver_run(seconds, 2.0, 50.0)
     out.update({f"driver_{k}": v for k, v in figures.items()})
+    out.update(node_cpu())
     out["latency_floor_s"] = floor["stamp_error_mean_s"]
     corrected = np.abs(late - floor["stamp_error_mean_s"])
     out["stamp_error_minus_floor_max_abs_s"] = float(corrected.max())

@@ -73,3 +73,21 @@ def test_motion_rows_are_sent_as_they_are_and_clipping_is_flagged(start_emulator
             clipped += 1
             assert m.status_word & (1 << 19) and m.status_word & (1 << 10)  # clip, ClipAccZ
     assert clipped >= 1 and driver.stats.clipped_samples == clipped
+
+
+def test_sample_time_fine_wrap_on_the_line(start_emulator) -> None:
+    """MTi-630: SampleTimeFine wraps at 2^32 about 2 s into the run; no jump, no drop."""
+    emu = start_emulator("--stf-start", str(2**32 - 400 * 25 * 2))
+    got: list[ImuMeasurement] = []
+    driver = MtiDriver(DriverConfig(port=emu.port), got.append)
+    driver.start()
+    deadline = time.monotonic() + 30
+    while (not got or got[-1].sample_time_fine > 2**31) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    time.sleep(0.5)
+    driver.stop()
+    stfs = [m.sample_time_fine for m in got]
+    assert stfs[0] > 2**31 and stfs[-1] < 2**31, "the run did not cross the wrap"
+    device_s = np.array([m.device_time_s for m in got])
+    assert np.allclose(np.diff(device_s), 0.0025)
+    assert driver.stats.time_jumps == 0 and driver.stats.dropped_samples == 0
