@@ -145,6 +145,12 @@ def test_dockerignore_lets_the_copied_files_through() -> None:
         assert needed in ignore
 
 
+# pins that must differ from constraints.txt in the image, and why
+IMAGE_PIN_EXCEPTIONS = {
+    "salib": "SALib 1.6 needs numpy>=2; the apt ROS message modules use noble's numpy 1.26",
+}
+
+
 def test_pip_packages_are_pinned_as_in_constraints() -> None:
     constraints = {}
     for line in (ROOT / "constraints.txt").read_text().splitlines():
@@ -159,8 +165,11 @@ def test_pip_packages_are_pinned_as_in_constraints() -> None:
             pins[name.lower()] = version
     assert {"rosbags", "geocompy", "allantools", "salib", "gpiod"} <= set(pins)
     for name, version in pins.items():
-        if name in constraints:
+        if name in constraints and name not in IMAGE_PIN_EXCEPTIONS:
             assert version == constraints[name], name
+    # numpy and scipy come from apt, never from pip (the Dockerfile pins apt's versions)
+    assert not {"numpy", "scipy"} & set(pins)
+    assert "-c /tmp/apt-pins.txt" in (DOCKER / "Dockerfile").read_text()
 
 
 @pytest.mark.parametrize("manifest", sorted(SRC.glob("*/package.xml")), ids=lambda p: p.parent.name)
