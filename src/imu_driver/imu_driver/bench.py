@@ -31,7 +31,7 @@ import numpy as np
 
 from imu_driver.device_setup import imu_outputs
 from imu_driver.driver import DriverConfig, ImuMeasurement, MtiDriver
-from imu_driver.emulator import delta_q
+from imu_driver.emulator import EmulatorProcess, delta_q, read_truth_log
 from imu_driver.mtdata2 import Xdi, decode_mtdata2, encode_mtdata2
 from imu_driver.xbus_framing import FrameParser, Mid, build_frame
 
@@ -81,29 +81,22 @@ def driver_run(seconds: float, jitter_ms: float,
     """The driver against the emulator: figures, and the stamp errors after convergence."""
     with tempfile.TemporaryDirectory() as tmp:
         truth_path = Path(tmp) / "truth.csv"
-        emu = subprocess.Popen(
-            [sys.executable, "-m", "imu_driver.emulator", "--jitter-ms", str(jitter_ms),
-             "--drift-ppm", str(drift_ppm), "--truth-log", str(truth_path)],
-            stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
-        assert emu.stdout is not None and emu.stdin is not None
-        port = emu.stdout.readline().strip()
-        emu.stdout.readline()
+        emu = EmulatorProcess(["--jitter-ms", str(jitter_ms), "--drift-ppm", str(drift_ppm),
+                               "--truth-log", str(truth_path)])
         got: list[ImuMeasurement] = []
-        driver = MtiDriver(DriverConfig(port=port), got.append)
+        driver = MtiDriver(DriverConfig(port=emu.port), got.append)
         driver.start()
-        while not got:
+        deadline = time.monotonic() + 30
+        while not got and time.monotonic() < deadline:
             time.sleep(0.01)
+        if not got:
+            raise RuntimeError(f"driver got no sample: {driver.stats.last_error}")
         cpu0, t0, n0 = time.process_time(), time.monotonic(), len(got)
         time.sleep(seconds)
         cpu1, t1, n1 = time.process_time(), time.monotonic(), len(got)
         driver.stop()
-        emu.stdin.write("quit\n")
-        emu.stdin.flush()
-        emu.wait(10)
-        truth = {}
-        for line in truth_path.read_text().splitlines()[1:]:
-            _, stf, _, t_s, _ = line.split(",")
-            truth[int(stf)] = float(t_s)
+        emu.stop()
+        truth = {stf: t_s for stf, (t_s, _) in read_truth_log(truth_path).items()}
     stfs = [m.sample_time_fine for m in got]
     sent = [s for s in truth if stfs[0] <= s <= stfs[-1]]
     err = np.array([m.stamp_s - truth[m.sample_time_fine] for m in got])
@@ -124,11 +117,8 @@ def driver_run(seconds: float, jitter_ms: float,
 
 def node_cpu(seconds: float = 15.0) -> dict[str, float]:
     """CPU share of one core that ``imu_driver_node`` needs at 400 Hz against the emulator."""
-    emu = subprocess.Popen([sys.executable, "-m", "imu_driver.emulator"],
-                           stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
-    assert emu.stdout is not None and emu.stdin is not None
-    port = emu.stdout.readline().strip()
-    emu.stdout.readline()
+    emu = EmulatorProcess([])
+    port = emu.port
     node = subprocess.Popen([sys.executable, "-m", "imu_driver.node", "--ros-args",
                              "-p", f"port:={port}"],
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
@@ -146,9 +136,7 @@ def node_cpu(seconds: float = 15.0) -> dict[str, float]:
     finally:
         node.terminate()
         node.wait(10)
-        emu.stdin.write("quit\n")
-        emu.stdin.flush()
-        emu.wait(10)
+        emu.stop()
     return {"node_cpu_share_of_one_core_at_400hz": share}
 
 

@@ -33,6 +33,7 @@ import random
 import select
 import signal
 import struct
+import subprocess
 import sys
 import tempfile
 import time
@@ -338,6 +339,10 @@ class MtiEmulator:
         """True host time of sample ``k`` (the device clock runs fast by ``drift``)."""
         return self.t0_s + k / self.rate_hz * (1.0 + self.drift)
 
+    def sample_time_fine(self, k: int) -> int:
+        """SampleTimeFine of sample ``k`` (10 kHz ticks, wrapping at 2^32 like an MTi-630)."""
+        return (self.args.stf_start + k * (10_000 // self.rate_hz)) % (2**32)
+
     def start_measurement(self) -> None:
         self.measuring = True
         self.wakeup_deadline = None
@@ -357,7 +362,7 @@ class MtiEmulator:
                 status |= STATUS_CLIP_BIT | 1 << (STATUS_CLIP_GYR_X_BIT + axis)
         accel = np.clip(accel, -ACC_RANGE_M_S2, ACC_RANGE_M_S2)
         gyro = np.clip(gyro, -GYR_RANGE_RAD_S, GYR_RANGE_RAD_S)
-        stf = (self.args.stf_start + k * (10_000 // rate)) % (2**32)
+        stf = self.sample_time_fine(k)
         packets: list[tuple[int, Any]] = []
         for xdi, out_rate in self.outputs:
             if out_rate is not None and k % max(1, rate // out_rate):
@@ -438,8 +443,7 @@ class MtiEmulator:
             self.counters.frames_sent += 1
             self.transmit(frame, t_true + self.rng.uniform(0.0, self.jitter_s))
         if self.truth is not None:
-            stf = (self.args.stf_start + k * (10_000 // self.rate_hz)) % (2**32)
-            self.truth.write(f"{k},{stf},{pc},{t_true:.9f},{'+'.join(faults)}\n")
+            self.truth.write(f"{k},{self.sample_time_fine(k)},{pc},{t_true:.9f},{'+'.join(faults)}\n")
 
     # ---- control ---------------------------------------------------------------------------
     def command(self, line: str) -> dict[str, Any]:
@@ -540,6 +544,54 @@ class MtiEmulator:
         self.close_port()
         if self.truth is not None:
             self.truth.close()
+
+
+class EmulatorProcess:
+    """``mti-emulator`` as a subprocess: its port, t0, and the stdin control channel.
+
+    Parameters
+    ----------
+    args
+        Command-line options of the emulator.
+    """
+
+    def __init__(self, args: list[str]) -> None:
+        self.proc = subprocess.Popen(
+            [sys.executable, "-m", "imu_driver.emulator", *args],
+            stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+        assert self.proc.stdout is not None
+        self.port = self.proc.stdout.readline().strip()
+        t0_line = self.proc.stdout.readline().split()
+        if not self.port or t0_line[:1] != ["t0"]:
+            self.proc.kill()
+            raise RuntimeError("mti-emulator did not start")
+        self.t0_s = float(t0_line[1])
+
+    def command(self, line: str) -> dict[str, Any]:
+        """Send one control command and return its JSON answer."""
+        assert self.proc.stdin is not None and self.proc.stdout is not None
+        self.proc.stdin.write(line + "\n")
+        self.proc.stdin.flush()
+        return json.loads(self.proc.stdout.readline())
+
+    def stop(self) -> None:
+        """Quit (which flushes the truth log), or kill if it does not answer."""
+        if self.proc.poll() is None:
+            try:
+                self.command("quit")
+                self.proc.wait(10)
+            except (OSError, ValueError, subprocess.TimeoutExpired):
+                self.proc.kill()
+                self.proc.wait(5)
+
+
+def read_truth_log(path: Path) -> dict[int, tuple[float, str]]:
+    """A ``--truth-log`` file: SampleTimeFine -> (true host time, faults joined by '+')."""
+    truth = {}
+    for line in path.read_text().splitlines()[1:]:
+        _, stf, _, t_s, fault = line.split(",")
+        truth[int(stf)] = (float(t_s), fault)
+    return truth
 
 
 def build_arg_parser() -> argparse.ArgumentParser:

@@ -11,7 +11,7 @@ on from the next byte. So a valid frame that follows garbage is always found.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import NamedTuple
 
 PREAMBLE = 0xFA
@@ -106,36 +106,37 @@ def mtdata2_consistent(data: bytes | bytearray | memoryview) -> bool:
 VALID, INCOMPLETE, BAD_LENGTH, BAD_CHECKSUM, BAD_PACKETS = 1, 0, -1, -2, -3
 
 
-def frame_at(buf: bytes | bytearray, pos: int) -> tuple[int, int]:
+def frame_at(buf: bytes | bytearray, pos: int) -> tuple[int, int, int]:
     """Check the candidate frame whose preamble is ``buf[pos]``.
 
     Returns
     -------
     tuple of int
-        ``(end, status)``: ``status`` is ``VALID`` for a frame ending before ``end``,
-        ``INCOMPLETE`` for a candidate that needs bytes beyond the buffer, or ``BAD_LENGTH``,
-        ``BAD_CHECKSUM``, ``BAD_PACKETS`` (MTData2 packet sizes do not tile the payload).
+        ``(start, end, status)``: the frame's data is ``buf[start:end - 1]`` (the checksum is
+        ``buf[end - 1]``). ``status`` is ``VALID``, ``INCOMPLETE`` (the candidate needs bytes
+        beyond the buffer), or ``BAD_LENGTH``, ``BAD_CHECKSUM``, ``BAD_PACKETS`` (MTData2
+        packet sizes do not tile the payload).
     """
     n = len(buf)
     if pos + 4 > n:
-        return (0, INCOMPLETE)
+        return (0, 0, INCOMPLETE)
     length = buf[pos + 3]
     start = pos + 4
     if length == EXTENDED_LENGTH_MARK:
         if pos + 6 > n:
-            return (0, INCOMPLETE)
+            return (0, 0, INCOMPLETE)
         length = (buf[pos + 4] << 8) | buf[pos + 5]
         start = pos + 6
         if length > MAX_EXTENDED_LENGTH:
-            return (0, BAD_LENGTH)
+            return (start, start, BAD_LENGTH)
     end = start + length + 1
     if end > n:
-        return (end, INCOMPLETE)
+        return (start, end, INCOMPLETE)
     if sum(buf[pos + 1:end]) & 0xFF:
-        return (end, BAD_CHECKSUM)
+        return (start, end, BAD_CHECKSUM)
     if buf[pos + 2] == Mid.MTDATA2 and not mtdata2_consistent(memoryview(buf)[start:end - 1]):
-        return (end, BAD_PACKETS)
-    return (end, VALID)
+        return (start, end, BAD_PACKETS)
+    return (start, end, VALID)
 
 
 @dataclass
@@ -148,7 +149,6 @@ class FramingStats:
     packet_errors: int = 0
     skipped_bytes: int = 0
     bytes_in: int = 0
-    mids: dict[int, int] = field(default_factory=dict)
 
 
 class FrameParser:
@@ -183,7 +183,7 @@ class FrameParser:
                 break
             stats.skipped_bytes += sync - pos
             pos = sync
-            end, status = frame_at(buf, pos)
+            start, end, status = frame_at(buf, pos)
             if status == INCOMPLETE:
                 break
             if status != VALID:
@@ -196,12 +196,8 @@ class FrameParser:
                 stats.skipped_bytes += 1
                 pos += 1
                 continue
-            length = buf[pos + 3]
-            start = pos + 6 if length == EXTENDED_LENGTH_MARK else pos + 4
-            mid = buf[pos + 2]
-            frames.append(Frame(buf[pos + 1], mid, bytes(buf[start:end - 1])))
+            frames.append(Frame(buf[pos + 1], buf[pos + 2], bytes(buf[start:end - 1])))
             stats.frames += 1
-            stats.mids[mid] = stats.mids.get(mid, 0) + 1
             pos = end
         del buf[:pos]
         return frames

@@ -17,18 +17,10 @@ import serial
 
 from imu_driver.device_setup import DeviceError, MtiDevice, imu_outputs
 from imu_driver.driver import DriverConfig, ImuMeasurement, MtiDriver
+from imu_driver.emulator import read_truth_log
 from imu_driver.mtdata2 import Xdi
 
 LOST_FAULTS = {"drop", "bad_checksum", "truncate"}
-
-
-def read_truth(path: Path) -> dict[int, tuple[float, str]]:
-    """Emulator truth log: sample time fine -> (true host time, faults)."""
-    truth = {}
-    for line in path.read_text().splitlines()[1:]:
-        _, stf, _, t_s, fault = line.split(",")
-        truth[int(stf)] = (float(t_s), fault)
-    return truth
 
 
 class Recorder:
@@ -82,7 +74,7 @@ def test_faults_counted_and_survived_and_port_loss_reconnected(start_emulator,
     finally:
         driver.stop()
         emu.stop()
-    truth = read_truth(truth_path)
+    truth = read_truth_log(truth_path)
     assert stats["drop_port"] == 1
     by_session: dict[int, list[int]] = {}
     for session, m in rec.items:
@@ -140,7 +132,7 @@ def test_stamp_error_with_line_jitter_and_drift(start_emulator, tmp_path: Path) 
     finally:
         driver.stop()
         emu.stop()
-    truth = read_truth(truth_path)
+    truth = read_truth_log(truth_path)
     items = [m for _, m in rec.items]
     t_true = np.array([truth[m.sample_time_fine][0] for m in items])
     err = np.array([m.stamp_s for m in items]) - t_true

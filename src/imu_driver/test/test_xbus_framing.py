@@ -112,7 +112,7 @@ TAIL = bytes(2100)
 
 def valid_frames_inside(stream: bytes, start: int, end: int) -> bool:
     """True if a checksum-valid frame candidate begins inside ``stream[start:end]``."""
-    return any(frame_at(stream, p)[1] == VALID for p in range(start, end)
+    return any(frame_at(stream, p)[2] == VALID for p in range(start, end)
                if stream[p:p + 2] == b"\xfa\xff")
 
 
@@ -178,5 +178,5 @@ def test_mutated_streams_lose_only_the_mutated_frames(frames: list[bytes], data)
 
 def test_incomplete_candidate_status() -> None:
     frame = build_frame(Mid.GOTO_CONFIG_ACK)
-    assert frame_at(frame[:-1], 0)[1] == INCOMPLETE
-    assert frame_at(frame, 0) == (len(frame), VALID)
+    assert frame_at(frame[:-1], 0)[2] == INCOMPLETE
+    assert frame_at(frame, 0) == (4, len(frame), VALID)
