@@ -65,6 +65,8 @@ profiles:
       bag_path: ""                 # empty: a new name under bag_dir
       bag_dir: .
       measurement: true
+      button_backend: sim          # no GPIO on a desktop; "gpiod" on the pole
+      measurement_dir: ~/smartpole/measurements
     nodes:
       - name: rts_driver_node
         package: rts_driver
@@ -85,10 +87,14 @@ profiles:
         package: rtsins_fusion
         executable: button_node
         enabled_if: measurement
+        parameters:
+          - {backend: "${button_backend}"}
       - name: measurement_node
         package: rtsins_fusion
         executable: measurement_node
         enabled_if: measurement
+        parameters:
+          - {log_directory: "${measurement_dir}"}
       - name: recorder
         package: rtsins_fusion
         executable: recorder
