@@ -73,6 +73,7 @@ class DriverStats:
     imu_messages: int = 0
     other_messages: int = 0
     malformed_messages: int = 0
+    nonfinite_samples: int = 0
     dropped_samples: int = 0
     time_jumps: int = 0
     clipped_samples: int = 0
@@ -229,6 +230,9 @@ class MtiDriver:
         n_bytes = len(frame.data) + (7 if len(frame.data) > MAX_NORMAL_LENGTH else 5)
         self.clock.update(device_s, arrival_s - n_bytes * self._byte_s - self.config.latency_s)
         gyro, accel = self._imu_vectors(values)
+        if not (np.isfinite(gyro).all() and np.isfinite(accel).all()):
+            stats.nonfinite_samples += 1  # the filter must never see NaN
+            return
         status = values.get("status_word", values.get("status_byte", 0))
         if status & STATUS_CLIPPING_BIT:
             stats.clipped_samples += 1

@@ -8,7 +8,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from imu_driver.driver import gyro_from_delta_q
+from imu_driver.driver import DriverConfig, MtiDriver, gyro_from_delta_q
 from imu_driver.emulator import delta_q
 from imu_driver.mtdata2 import (
     FLOAT32,
@@ -18,12 +18,18 @@ from imu_driver.mtdata2 import (
     MtData2Error,
     UtcTime,
     Xdi,
+    codec,
     decode_mtdata2,
     decode_packets,
     encode_mtdata2,
     output_label,
 )
+from imu_driver.xbus_framing import Frame, Mid
 
+OUTPUT_XDIS = [Xdi.PACKET_COUNTER, Xdi.SAMPLE_TIME_FINE, Xdi.UTC_TIME, Xdi.STATUS_WORD,
+               Xdi.DELTA_Q, Xdi.DELTA_V | FP1632, Xdi.RATE_OF_TURN | FLOAT64,
+               Xdi.ACCELERATION | FP1220, Xdi.TEMPERATURE, Xdi.GNSS_PVT_DATA]
+SIZES = {x: c.size_b for x in OUTPUT_XDIS if (c := codec(x)) is not None}
 STEP = {FLOAT32: 1e-6, FP1220: 2.0**-20, FP1632: 2.0**-32, FLOAT64: 1e-15}
 
 
@@ -81,3 +87,22 @@ def test_delta_q_and_rate_are_consistent() -> None:
     assert math.isclose(q[1], gyro[0] * 0.0025 / 2, rel_tol=1e-4)
     back = gyro_from_delta_q(q, 0.0025)
     assert max(abs(a - b) for a, b in zip(back, gyro, strict=True)) < 1e-12
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.lists(st.sampled_from(sorted({*OUTPUT_XDIS, 0x0A50, 0xFFFF})).flatmap(
+           lambda x: st.tuples(st.just(x), st.one_of(
+               st.binary(max_size=40),  # mostly the wrong size, or exactly the right one:
+               st.binary(min_size=SIZES.get(x, 3), max_size=SIZES.get(x, 3))))),
+           max_size=6),
+       st.binary(max_size=4))
+def test_decoder_and_driver_survive_any_packet_contents(packets, tail: bytes) -> None:
+    """Random sizes and contents for known XDIs: a codec error or a value, never a crash."""
+    payload = b"".join(bytes((x >> 8, x & 0xFF, len(d))) + d for x, d in packets) + tail
+    try:
+        decode_mtdata2(payload)
+    except MtData2Error:
+        pass
+    driver = MtiDriver(DriverConfig(port="unused"), lambda m: None)
+    driver._handle(Frame(0xFF, Mid.MTDATA2, payload), 1.8e9)  # counts, never raises
+
