@@ -69,7 +69,9 @@ class Scenario:
     yaw_turn_s: tuple[float, float] = (13.0, 16.0)
     alpha0_rad: float = 0.0
     seed: int = 1
-    gravity_m_s2: float = 9.80665
+    # the fusion's default gravity model (normal gravity at its default latitude and height),
+    # so a pipeline with default parameters sees the simulated world's gravity
+    gravity_m_s2: float = field(default_factory=lambda: FusionConfig().gravity)
 
     @property
     def tip_vector_m(self) -> np.ndarray:
