@@ -2,14 +2,15 @@
 
 Frames reach the host late by a delay that is never negative (transmission, USB, scheduling)
 and jitters by milliseconds. The least-delayed frames trace a line ``host = a + b * device``:
-the model keeps the least-delayed sample of each short block, fits the drift to those minima
-over a sliding window and lays the line on the lowest of them (a lower envelope), so the
-jitter does not reach the stamps. What remains is the smallest delay of the path, which no
+the model keeps the least-delayed sample of each short block and lays the line under those
+minima of a sliding window (their lower convex hull at the window's centre), so the jitter
+does not reach the stamps. What remains is the smallest delay of the path, which no
 data can reveal; calibrate it as a fixed latency.
 """
 
 from __future__ import annotations
 
+import itertools
 import re
 from collections import deque
 from dataclasses import dataclass
@@ -73,6 +74,30 @@ class ClockState:
     blocks: int
     resets: int
     residual_s: float
+
+
+def lower_envelope_line(x: np.ndarray, y: np.ndarray) -> tuple[float, float]:
+    """The line below every point that lies highest at the points' mean x (``c0, c1``).
+
+    Delays are never negative, so the truth lies below all points; of those lines this one
+    minimises the summed delays (the lower convex hull's edge that spans the mean x). Upper
+    outliers (stalled blocks) cannot move it.
+    """
+    order = np.argsort(x)
+    hull: list[tuple[float, float]] = []
+    for px, py in zip(x[order].tolist(), y[order].tolist(), strict=True):
+        while len(hull) >= 2:
+            (x1, y1), (x2, y2) = hull[-2], hull[-1]
+            if (x2 - x1) * (py - y1) - (y2 - y1) * (px - x1) > 0:
+                break
+            hull.pop()
+        hull.append((px, py))
+    x_mean = float(np.mean(x))
+    for (x1, y1), (x2, y2) in itertools.pairwise(hull):
+        if x1 <= x_mean <= x2:
+            slope = (y2 - y1) / (x2 - x1)
+            return y1 - slope * x1, slope
+    return hull[0][1], 0.0
 
 
 class ClockModel:
@@ -157,21 +182,8 @@ class ClockModel:
         if len(pts) < 2:
             self._c0, self._c1 = float(pts[0, 1]), 0.0
             return
-        x, y = pts[:, 0], pts[:, 1]
-        keep = np.ones(len(x), bool)
-        for _ in range(2):
-            c1, c0 = np.polyfit(x[keep], y[keep], 1)
-            res = y - (c0 + c1 * x)
-            mad = float(np.median(np.abs(res[keep] - np.median(res[keep]))))
-            # blocks whose best sample was still late (a stalled host) drop out
-            new_keep = res <= 3.0 * 1.4826 * mad + 20e-6
-            if new_keep.sum() < 2 or (new_keep == keep).all():
-                break
-            keep = new_keep
-        # delays are never negative: the line rests on the lowest block minimum, the slope
-        # comes from all of them
-        self._c0, self._c1 = float(c0 + res.min()), float(c1)
-        self._residual_s = float(np.std(res[keep]))
+        self._c0, self._c1 = lower_envelope_line(pts[:, 0], pts[:, 1])
+        self._residual_s = float(np.std(pts[:, 1] - (self._c0 + self._c1 * pts[:, 0])))
 
     def stamp(self, device_s: float) -> float:
         """Host time of a device time (the model must have seen at least one sample)."""
@@ -188,5 +200,5 @@ class ClockModel:
     def state(self) -> ClockState:
         """Snapshot for diagnostics."""
         offset = 0.0 if self._ref is None else self._ref[1] - self._ref[0] + self._c0
-        return ClockState(self.converged, offset, self._c1 * 1e6, len(self._minima),
+        return ClockState(self.converged, float(offset), self._c1 * 1e6, len(self._minima),
                           self.resets, self._residual_s)
