@@ -107,7 +107,8 @@ def plot_evaluation(errors: dict, path: Path) -> Path:
     fig, axes = plt.subplots(1, 3, figsize=(12, 4), sharey=True)
     names = list(errors)
     for k, (ax, comp) in enumerate(zip(axes, ("de", "dn", "dh"), strict=True)):
-        ax.boxplot([errors[n][:, k] for n in names], tick_labels=names)
+        ax.boxplot([errors[n][:, k] for n in names])
+        ax.set_xticks(range(1, len(names) + 1), names)  # tick_labels= needs matplotlib 3.9
         ax.set_title(comp)
         ax.axhline(0, color="k", lw=0.5)
     axes[0].set_ylabel("l_t - l [mm]")
