@@ -27,12 +27,13 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from rclpy.serialization import deserialize_message, serialize_message
+from rclpy.serialization import deserialize_message
 from rosbags.rosbag2 import Reader, StoragePlugin, Writer
 from sensor_msgs.msg import Imu
 from tqdm import tqdm
 
 from rtsins_fusion import fusion_parameters
+from rtsins_fusion.bagio.from_rclpy import to_rosbags
 from rtsins_fusion.bagio.typestore import smartpole_typestore
 from rtsins_fusion.core.types import FusionOutput
 from rtsins_fusion.fusion_session import FusionSession
@@ -170,7 +171,8 @@ def process_bag(
             for out in outputs:
                 for topic, msg in output_messages(out, settings, config.model,
                                                   counters).items():
-                    writer.write(out_conns[topic], s_to_ns(out.t_s), serialize_message(msg))
+                    data = store.serialize_cdr(to_rosbags(msg, store), TOPIC_TYPES[topic])
+                    writer.write(out_conns[topic], s_to_ns(out.t_s), data)
                 table.writerow(csv_row(out))
                 if result.ready_at_s is None and out.ready:
                     result.ready_at_s = out.t_s
