@@ -59,8 +59,8 @@ profiles:
     environment:
       ROS_AUTOMATIC_DISCOVERY_RANGE: LOCALHOST
     arguments:
-      rts_port: ""                 # the TS16 emulator's pty (first line of its stdout)
-      imu_port: ""                 # the MTi emulator's pty
+      rts_port: ~                  # required: the TS16 emulator's pty (first stdout line)
+      imu_port: ~                  # required: the MTi emulator's pty
       record: false
       bag_path: ""                 # empty: a new name under bag_dir
       bag_dir: .
@@ -109,7 +109,7 @@ profiles:
     environment:
       ROS_AUTOMATIC_DISCOVERY_RANGE: LOCALHOST
     arguments:
-      bag: ""                      # the bag to replay (required)
+      bag: ~                       # required: the bag to replay
       rate: 1.0
       start_offset_s: 0.0
       fusion_params: pkg://rtsins_fusion/config/fusion.yaml

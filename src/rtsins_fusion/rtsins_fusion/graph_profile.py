@@ -27,7 +27,8 @@ Format::
             disabled_if: bag                   # start only when argument bag is falsy
             on_exit: fail                      # fail | shutdown | ignore
 
-``${name}`` in any string is replaced by the argument's value. A string that is exactly
+``${name}`` in any string is replaced by the argument's value; an argument whose default is
+``null`` (``~``) is required. A string that is exactly
 ``${name}`` keeps the YAML type of the value given (``1.5`` stays a float). ``on_exit``:
 ``fail`` = any exit of this node is unexpected and stops the graph with an error; ``shutdown`` =
 the node's normal end (code 0) stops the graph cleanly (e.g. a replay that reached the end of
@@ -202,6 +203,8 @@ def _substitute(value: Any, args: dict[str, Any], where: str) -> Any:
 def _lookup(name: str, args: dict[str, Any], where: str) -> Any:
     if name not in args:
         raise ProfileError(f"{where}: unknown argument ${{{name}}} (declare it under arguments)")
+    if args[name] is None:
+        raise ProfileError(f"{where}: argument {name} is required: give {name}:=VALUE")
     return args[name]
 
 

@@ -95,9 +95,13 @@ def test_shipped_profiles_resolve_with_discovery_ranges() -> None:
     field = resolve_profile("field")
     assert field.environment["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "SUBNET"
     assert {n.host for n in field.nodes} == {"pole", "instrument"}
-    for name in ("local", "replay"):
-        assert resolve_profile(name, {"bag": "/x"} if name == "replay" else {}).environment[
+    required = {"local": {"rts_port": "/dev/pts/3", "imu_port": "/dev/pts/4"},
+                "replay": {"bag": "/x"}}
+    for name, args in required.items():
+        assert resolve_profile(name, args).environment[
             "ROS_AUTOMATIC_DISCOVERY_RANGE"] == "LOCALHOST"
+        with pytest.raises(ProfileError, match="is required"):
+            resolve_profile(name)
     fusion = next(n for n in field.nodes if n.name == "fusion_node")
     # the fusion's parameter file is the one offline processing reads, and the core accepts it
     params = fusion_parameters.read_parameters_file(fusion.parameter_files[0])

@@ -99,7 +99,8 @@ def test_launch_description_matches_smartpole_launch(fake_launch, profile: str) 
     every_argument = {a for p in load_profiles().values() for a in p.get("arguments", {})}
     assert every_argument <= set(declared)
     opaque = next(e for e in entries if type(e).__name__ == "OpaqueFunction")
-    overrides = {"bag": "/data/run1"} if profile == "replay" else {}
+    overrides = {"replay": {"bag": "/data/run1"},
+                 "local": {"rts_port": "/dev/pts/3", "imu_port": "/dev/pts/4"}}.get(profile, {})
     context = types.SimpleNamespace(launch_configurations={**declared, **overrides})
     actions = opaque.kwargs["function"](context)
     env = {a.args[0]: a.args[1] for a in actions if type(a).__name__ == "SetEnvironmentVariable"}
