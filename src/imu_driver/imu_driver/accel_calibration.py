@@ -10,8 +10,11 @@ The file is YAML, as the calibration tool writes it::
       - [0.0,    0.9993, 0.0001]
       - [0.0,    0.0,    1.0011]
 
-The keys may also sit under a top-level ``accelerometer:`` mapping. Missing ``matrix`` means
-the identity, missing ``bias_m_s2`` means zero.
+The calibration tool's file (``type: smartpole/accelerometer_calibration``, with ``frame``,
+``parameters``, ``sigmas``, test results ...) is read as is; a ``type`` other than that, or a
+``frame`` other than ``imu_link`` (the FLU sensor frame the driver reports), is refused. The
+keys may also sit under a top-level ``accelerometer:`` mapping. Missing ``matrix`` means the
+identity, missing ``bias_m_s2`` means zero.
 """
 
 from __future__ import annotations
@@ -21,6 +24,9 @@ from pathlib import Path
 
 import numpy as np
 import yaml
+
+FILE_TYPE = "smartpole/accelerometer_calibration"
+SENSOR_FRAME = "imu_link"
 
 
 class CalibrationFileError(ValueError):
@@ -55,6 +61,12 @@ class AccelCalibration:
         if not isinstance(doc, dict):
             raise CalibrationFileError(f"{path}: expected a mapping")
         doc = doc.get("accelerometer", doc)
+        if doc.get("type", FILE_TYPE) != FILE_TYPE:
+            raise CalibrationFileError(f"{path}: type {doc['type']!r} is not {FILE_TYPE!r}")
+        if doc.get("frame", SENSOR_FRAME) != SENSOR_FRAME:
+            raise CalibrationFileError(
+                f"{path}: calibration for frame {doc['frame']!r}; the driver needs "
+                f"{SENSOR_FRAME!r} (FLU sensor axes)")
         try:
             bias = np.asarray(doc.get("bias_m_s2", [0.0, 0.0, 0.0]), float).reshape(3)
             matrix = np.asarray(doc.get("matrix", np.eye(3).tolist()), float).reshape(3, 3)
