@@ -163,6 +163,7 @@ class MtiEmulator:
         self.rng = random.Random(args.seed)
         self.motion = Motion(args.motion, args.noise, args.seed)
         self.t0_s = time.time() if args.t0 is None else args.t0
+        self.trajectory_t0_s = self.t0_s  # host time of the motion's t = 0 (fixed)
         self.baudrate = args.baud
         self.pending_baudrate = args.baud
         self.jitter_s = args.jitter_ms * 1e-3
@@ -352,7 +353,8 @@ class MtiEmulator:
     def sample_payload(self, k: int) -> bytes:
         rate = self.rate_hz
         dt = 1.0 / rate
-        gyro, accel = self.motion.sample(k * dt, rate)
+        # the IMU samples the motion at its true time (the drift stretches the sample grid)
+        gyro, accel = self.motion.sample(self.true_time(k) - self.trajectory_t0_s, rate)
         gyro, accel = np.asarray(gyro, float), np.asarray(accel, float)
         status = 0
         for axis in range(3):  # the sensor saturates at its range and flags it
