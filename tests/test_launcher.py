@@ -76,13 +76,15 @@ def wait_for_lines(proc: subprocess.Popen, needles: list[str], timeout_s: float 
 
 def test_ctrl_c_stops_every_node_cleanly(tmp_path: Path) -> None:
     path = profiles_file(tmp_path, [("a", "run", "fail"), ("b", "run", "fail")])
-    proc = start(path, "extra:=hello")
+    proc = start(path, "extra:=hello", "--log-dir", str(tmp_path / "logs"))
     lines = wait_for_lines(proc, ["[a] range LOCALHOST extra hello", "[b] range LOCALHOST"])
     proc.send_signal(signal.SIGINT)
     out, _ = proc.communicate(timeout=30)
     lines += out.splitlines()
     assert proc.returncode == 0, "\n".join(lines)
     assert "[a] stopping on SIGINT" in lines and "[b] stopping on SIGINT" in lines
+    # each node's output also went to its own log file, without the prefix
+    assert (tmp_path / "logs" / "a.log").read_text().splitlines()[-1] == "stopping on SIGINT"
 
 
 def test_a_dying_node_stops_the_graph_with_an_error(tmp_path: Path) -> None:
