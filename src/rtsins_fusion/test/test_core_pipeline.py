@@ -153,3 +153,14 @@ def test_imu_gap_is_counted_and_restarts_the_alignment(sim):
     # the filter restarted: it levels again (the pole moves, so it waits) and never
     # reports a solution bridged over the gap
     assert after[0].phase == "waiting" and not after[0].ready
+
+
+def test_alignment_finds_any_yaw_with_a_small_eight():
+    """Yaw far from every hypothesis' centre, other Hz, eight of only 8/5 gon."""
+    scn = dataclasses.replace(Scenario(), duration_s=9.0, seed=5, eights=((4.0, 9.0, 190.0),),
+                              roll_amplitude_gon=8.0, pitch_amplitude_gon=5.0).at_hz(1.2)
+    sim = simulate_run(scn, run=5)
+    pl = FusionPipeline(scn.fusion_config())
+    pos, att, _, last = _errors(_feed(pl, sim), sim)
+    assert last.ready and 4.0 < pl.alignment_time_s < 7.0
+    assert att < math.radians(1.0) and pos < 0.01
