@@ -109,17 +109,37 @@ def imu_outputs(rate_hz: int, delta: bool = True, rate: bool = True, temperature
     return pairs
 
 
+IMU_TYPES = {Xdi.DELTA_Q, Xdi.DELTA_V, Xdi.RATE_OF_TURN, Xdi.ACCELERATION}
+
+
 def check_acked_outputs(requested: Sequence[tuple[int, int | None]],
-                        acked: Sequence[tuple[int, int | None]]) -> None:
-    """Raise `DeviceError` unless the Ack carries every requested output at its rate."""
+                        acked: Sequence[tuple[int, int | None]]) -> list[str]:
+    """Compare the Ack with the request.
+
+    Returns
+    -------
+    list of str
+        Rates the device changed on auxiliary outputs (temperature ...), for diagnostics.
+
+    Raises
+    ------
+    DeviceError
+        If a requested output is missing, or an IMU output (DeltaQ/DeltaV, rate of turn,
+        acceleration) does not run at the requested rate.
+    """
     got = dict(acked)
+    warnings = []
     for xdi, rate in requested:
         if xdi not in got:
             raise DeviceError(f"output 0x{xdi:04X} missing from the Ack")
-        if (xdi & TYPE_MASK) in EVERY_MESSAGE_TYPES:
+        kind = xdi & TYPE_MASK
+        if kind in EVERY_MESSAGE_TYPES or got[xdi] == rate:
             continue
-        if got[xdi] != rate:
-            raise DeviceError(f"output 0x{xdi:04X}: asked {rate} Hz, device set {got[xdi]} Hz")
+        text = f"output 0x{xdi:04X}: asked {rate} Hz, device set {got[xdi]} Hz"
+        if kind in IMU_TYPES:
+            raise DeviceError(text)
+        warnings.append(text)
+    return warnings
 
 
 def port_config_payload(baudrate: int) -> bytes:
@@ -150,6 +170,7 @@ class MtiDevice:
         self.on_frame = on_frame
         self._pending: list[Frame] = []
         self.wakeups_acked = 0
+        self.output_warnings: list[str] = []
 
     def send(self, mid: int, data: bytes = b"") -> None:
         """Write one message."""
@@ -227,15 +248,17 @@ class MtiDevice:
                           ) -> list[tuple[int, int | None]]:
         """Set the output configuration and check the rates the device acked.
 
+        Changed rates of auxiliary outputs are kept in ``output_warnings``.
+
         Raises
         ------
         DeviceError
-            If the device refused the set or changed a rate.
+            If the device refused the set or changed the rate of an IMU output.
         """
         ack = self.request(Mid.SET_OUTPUT_CONFIGURATION, encode_output_configuration(pairs),
                            answer=Mid.OUTPUT_CONFIGURATION)
         acked = parse_output_configuration(ack.data)
-        check_acked_outputs(pairs, acked)
+        self.output_warnings = check_acked_outputs(pairs, acked)
         return acked
 
     def read_output_configuration(self) -> list[tuple[int, int | None]]:

@@ -83,6 +83,8 @@ class DriverStats:
     last_status_word: int = 0
     device: DeviceInfo | None = None
     acked_outputs: list[tuple[int, int | None]] = field(default_factory=list)
+    output_warnings: list[str] = field(default_factory=list)
+    last_temperature_c: float = math.nan
 
 
 class DeviceLostError(Exception):
@@ -178,6 +180,7 @@ class MtiDriver:
         self.clock.reset()
         self.stats.device = info
         self.stats.acked_outputs = device.configure_outputs(self.outputs)
+        self.stats.output_warnings = device.output_warnings
         device.go_to_measurement()
         self.connected.set()
         arrival = time.time()
@@ -237,9 +240,12 @@ class MtiDriver:
         if status & STATUS_CLIPPING_BIT:
             stats.clipped_samples += 1
         stats.last_status_word = status
+        temperature = values.get("temperature")
+        if temperature is not None:
+            stats.last_temperature_c = temperature
         self.on_measurement(ImuMeasurement(
             self.clock.stamp(device_s), device_s, stf, values.get("packet_counter"), gyro, accel,
-            status, values.get("temperature"), self.clock.converged))
+            status, temperature, self.clock.converged))
 
     def _imu_vectors(self, values: dict) -> tuple[np.ndarray, np.ndarray]:
         """Angular rate and specific force of a message, from the preferred outputs."""

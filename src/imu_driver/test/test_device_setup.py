@@ -47,3 +47,10 @@ def test_output_configuration_round_trip_and_ack_check() -> None:
     changed = [(x, 200 if r == 400 else r) for x, r in pairs]
     with pytest.raises(DeviceError, match="200"):
         check_acked_outputs(pairs, changed)
+
+
+def test_a_changed_temperature_rate_is_a_warning_not_a_failure() -> None:
+    pairs = imu_outputs(400)
+    acked = [(x, 100 if (x & 0xF8F0) == Xdi.TEMPERATURE else r) for x, r in pairs]
+    (warning,) = check_acked_outputs(pairs, acked)
+    assert "100 Hz" in warning

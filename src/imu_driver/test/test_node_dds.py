@@ -59,3 +59,4 @@ def test_node_publishes_calibrated_imu_and_diagnostics(start_emulator, tmp_path:
     assert values["product_code"].startswith("MTi-630")
     assert int(values["dropped_samples"]) == 0
     assert int(values["checksum_errors"]) == 0
+    assert float(values["temperature_c"]) == 31.5
