@@ -288,7 +288,6 @@ class SimulatedRun:
     truth_imu: Truth
     accel_bias: np.ndarray
     gyro_bias: np.ndarray
-    extra: dict = field(default_factory=dict)
 
 
 def simulate_run(
