@@ -129,6 +129,7 @@ class ImuDriverNode(Node):
             "temperature_c": f"{s.last_temperature_c:.2f}", "frames": f.frames,
             "checksum_errors": f.checksum_errors, "length_errors": f.length_errors,
             "packet_errors": f.packet_errors, "skipped_bytes": f.skipped_bytes,
+            "extended_frames": f.extended_frames,
             "clock_converged": c.converged, "clock_offset_s": f"{c.offset_s:.6f}",
             "clock_drift_ppm": f"{c.drift_ppm:.2f}", "clock_residual_s": f"{c.residual_s:.2e}",
             "clock_resets": c.resets,

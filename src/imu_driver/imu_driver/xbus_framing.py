@@ -147,6 +147,7 @@ class FramingStats:
     checksum_errors: int = 0
     length_errors: int = 0
     packet_errors: int = 0
+    extended_frames: int = 0
     skipped_bytes: int = 0
     bytes_in: int = 0
 
@@ -198,6 +199,8 @@ class FrameParser:
                 continue
             frames.append(Frame(buf[pos + 1], buf[pos + 2], bytes(buf[start:end - 1])))
             stats.frames += 1
+            if start - pos == 6:
+                stats.extended_frames += 1
             pos = end
         del buf[:pos]
         return frames

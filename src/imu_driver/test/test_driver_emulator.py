@@ -63,8 +63,9 @@ def test_faults_counted_and_survived_and_port_loss_reconnected(start_emulator,
     driver.start()
     try:
         assert wait_until(lambda: rec.count() >= 1200, 30), driver.stats
-        emu.command("bad_checksum 2")  # one-shot faults through the control channel too
-        emu.command("garbage 300")
+        # one-shot faults and line changes through the control channel too
+        for command in ("bad_checksum 2", "garbage 300", "jitter 2", "drift 50", "extended 3"):
+            assert emu.command(command)["ok"], command
         assert wait_until(lambda: rec.count() >= 1600, 30)
         assert emu.command("drop_port 1.0")["ok"]
         assert wait_until(lambda: driver.stats.sessions >= 2 and driver.connected.is_set(), 30)
@@ -103,6 +104,7 @@ def test_faults_counted_and_survived_and_port_loss_reconnected(start_emulator,
     assert f.checksum_errors + f.length_errors + f.packet_errors >= (
         faults_seen["bad_checksum"] + faults_seen["truncate"])
     assert f.skipped_bytes >= 32 * faults_seen["garbage"]
+    assert f.extended_frames >= faults_seen["extended"]  # setup phases may add some
     assert s.disconnects >= 1 and s.sessions >= 2
     assert s.malformed_messages == 0 and s.time_jumps == 0
     # samples arrive in order and stamps follow device time
