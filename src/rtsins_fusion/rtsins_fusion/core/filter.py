@@ -29,6 +29,7 @@ from rtsins_fusion.core.strapdown import mechanize
 
 N_STATES = 15
 ATT, VEL, POS, BA, BG = slice(0, 3), slice(3, 6), slice(6, 9), slice(9, 12), slice(12, 15)
+_EYE15 = np.eye(N_STATES)
 
 
 @dataclass(frozen=True)
@@ -51,6 +52,21 @@ class ImuNoise:
                 np.full(3, self.gyro_bias_rad_s_sqrt_s**2),
             ]
         )
+
+
+def rodrigues(ux: float, uy: float, uz: float) -> tuple[float, ...]:
+    """``Exp([u]x)`` in plain floats, row-major 9-tuple: ``I + a K + b K^2``."""
+    th2 = ux * ux + uy * uy + uz * uz
+    if th2 < 1e-12:
+        a, b = 1.0 - th2 / 6.0, 0.5 - th2 / 24.0
+    else:
+        th = math.sqrt(th2)
+        a, b = math.sin(th) / th, (1.0 - math.cos(th)) / th2
+    d = 1.0 - b * th2  # K^2 = u u^T - th2 I
+    bxy, bxz, byz = b * ux * uy, b * ux * uz, b * uy * uz
+    return (d + b * ux * ux, bxy - a * uz, bxz + a * uy,
+            bxy + a * uz, d + b * uy * uy, byz - a * ux,
+            bxz - a * uy, byz + a * ux, d + b * uz * uz)
 
 
 class FilterInputError(ValueError):
@@ -193,20 +209,7 @@ class BatchEKF:
         ba = self.ba[0].tolist()
         wx, wy, wz = gyro[0] - bg[0], gyro[1] - bg[1], gyro[2] - bg[2]
         fx, fy, fz = accel[0] - ba[0], accel[1] - ba[1], accel[2] - ba[2]
-        # Rodrigues: Exp([w dt]x) = I + a K + b K^2, K^2 = u u^T - th2 I
-        ux, uy, uz = wx * dt, wy * dt, wz * dt
-        th2 = ux * ux + uy * uy + uz * uz
-        if th2 < 1e-12:
-            a, b = 1.0 - th2 / 6.0, 0.5 - th2 / 24.0
-        else:
-            th = math.sqrt(th2)
-            a, b = math.sin(th) / th, (1.0 - math.cos(th)) / th2
-        d = 1.0 - b * th2
-        e00, e11, e22 = d + b * ux * ux, d + b * uy * uy, d + b * uz * uz
-        bxy, bxz, byz = b * ux * uy, b * ux * uz, b * uy * uz
-        e01, e10 = bxy - a * uz, bxy + a * uz
-        e02, e20 = bxz + a * uy, bxz - a * uy
-        e12, e21 = byz - a * ux, byz + a * ux
+        e00, e01, e02, e10, e11, e12, e20, e21, e22 = rodrigues(wx * dt, wy * dt, wz * dt)
         (c00, c01, c02), (c10, c11, c12), (c20, c21, c22) = self.C[0].tolist()
         n00 = c00 * e00 + c01 * e10 + c02 * e20
         n01 = c00 * e01 + c01 * e11 + c02 * e21
@@ -268,6 +271,7 @@ class BatchEKF:
         R: np.ndarray,
         PHt: np.ndarray | None = None,
         D: np.ndarray | None = None,
+        D_inv: np.ndarray | None = None,
     ) -> np.ndarray:
         """Measurement update, feedback and reset (F-eq A3, closed loop).
 
@@ -279,6 +283,8 @@ class BatchEKF:
             Observation matrix (N, m, 15) and measurement VCM (N, m, m).
         PHt, D
             Optional precomputed products from :meth:`innovation_covariance`.
+        D_inv
+            Optional inverse of D (then the gain is ``P H^T D^-1`` without a new solve).
 
         Returns
         -------
@@ -289,9 +295,12 @@ class BatchEKF:
             raise FilterInputError("measurement update with non-finite values")
         if PHt is None or D is None:
             PHt, D = self.innovation_covariance(H, R)
-        K = np.linalg.solve(D, PHt.transpose(0, 2, 1)).transpose(0, 2, 1)
+        if D_inv is None:
+            K = np.linalg.solve(D, PHt.transpose(0, 2, 1)).transpose(0, 2, 1)
+        else:
+            K = PHt @ D_inv
         dx = np.einsum("nij,nj->ni", K, d)
-        IKH = np.broadcast_to(np.eye(N_STATES), (*K.shape[:1], N_STATES, N_STATES)) - K @ H
+        IKH = _EYE15 - K @ H
         P = IKH @ self.P @ IKH.transpose(0, 2, 1) + K @ R @ K.transpose(0, 2, 1)
         self.P = 0.5 * (P + P.transpose(0, 2, 1))
         self.inject(dx)
@@ -299,7 +308,11 @@ class BatchEKF:
 
     def inject(self, dx: np.ndarray) -> None:
         """Feed an error-state estimate back into the nominal state (closed loop, reset)."""
-        self.C = exp_so3(dx[:, ATT]) @ self.C
+        if self.n == 1:
+            E = np.array(rodrigues(*dx[0, ATT].tolist())).reshape(1, 3, 3)
+            self.C = E @ self.C
+        else:
+            self.C = exp_so3(dx[:, ATT]) @ self.C
         self.v = self.v + dx[:, VEL]
         self.r = self.r + dx[:, POS]
         self.ba = self.ba + dx[:, BA]

@@ -166,6 +166,7 @@ def tested_update(
         remove = np.zeros(w.shape, dtype=bool)
         epoch_rej = np.zeros(lom.shape, dtype=bool)
     drop = remove | epoch_rej[:, None]
+    D_use = D_inv
     if np.any(drop):
         keep = (~drop).astype(float)
         d = d * keep
@@ -173,7 +174,8 @@ def tested_update(
         R = R * keep[:, :, None] * keep[:, None, :] + np.einsum("ni,ij->nij", 1.0 - keep,
                                                                  np.eye(n_obs))
         PHt, D = ekf.innovation_covariance(H, R)
-    ekf.correct(d, H, R, PHt, D)
+        D_use = None
+    ekf.correct(d, H, R, PHt, D, D_use)
     return EpochResult(
         d=d_in, sigma_d=sigma_d, w=w, lom=lom, lom_rejected=lom_rej, removed=remove,
         epoch_rejected=epoch_rej, mdb=mdb(D_inv, levels.lambda0), levels=levels, D_inv=D_inv,
