@@ -25,6 +25,7 @@ from imu_driver.mtdata2 import MtData2Error, decode_mtdata2
 from imu_driver.xbus_framing import MAX_NORMAL_LENGTH, Frame, FrameParser, Mid
 
 STATUS_CLIPPING_BIT = 1 << 19
+MAX_GAP_S = 10.0  # a longer SampleTimeFine step is a device clock restart, not drops
 NUMBER_FORMATS = {"float32": 0, "fp1220": 1, "fp1632": 2, "float64": 3}
 _IMU_KEYS = ("delta_q", "delta_v", "rate_of_turn", "acceleration")
 _NAN3 = (math.nan, math.nan, math.nan)
@@ -76,6 +77,7 @@ class DriverStats:
     nonfinite_samples: int = 0
     dropped_samples: int = 0
     time_jumps: int = 0
+    duplicate_samples: int = 0
     clipped_samples: int = 0
     device_errors: int = 0
     unexpected_wakeups: int = 0
@@ -127,6 +129,7 @@ class MtiDriver:
         self.outputs = imu_outputs(config.rate_hz, config.request_delta, config.request_rate,
                                    config.temperature, fmt)
         self._step_ticks = STF_HZ / config.rate_hz
+        self._max_step_ticks = MAX_GAP_S * STF_HZ
         self._dt_s = 1.0 / config.rate_hz
         self._byte_s = 10.0 / config.baudrate
         self._unwrapper = SampleTimeUnwrapper()
@@ -168,7 +171,8 @@ class MtiDriver:
     # ---- one session -----------------------------------------------------------------------
     def _session(self) -> None:
         cfg = self.config
-        self._port = port = serial.Serial(cfg.port, cfg.baudrate, timeout=0.05)
+        # exclusive: a second reader (or ModemManager) would steal bytes
+        self._port = port = serial.Serial(cfg.port, cfg.baudrate, timeout=0.05, exclusive=True)
         port.reset_input_buffer()
         self.parser.reset()
         self.stats.sessions += 1
@@ -221,12 +225,15 @@ class MtiDriver:
         ticks = self._unwrapper.unwrap(stf)
         if self._last_ticks is not None:
             step = ticks - self._last_ticks
-            if step <= 0:
-                stats.time_jumps += 1
+            if step == 0:
+                stats.duplicate_samples += 1
                 return
-            missing = round(step / self._step_ticks) - 1
-            if missing > 0:
-                stats.dropped_samples += missing
+            if step < 0 or step > self._max_step_ticks:
+                # the device clock restarted: a new time base, not lost samples
+                stats.time_jumps += 1
+                self.clock.reset()
+            else:
+                stats.dropped_samples += round(step / self._step_ticks) - 1
         self._last_ticks = ticks
         stats.imu_messages += 1
         device_s = ticks / STF_HZ

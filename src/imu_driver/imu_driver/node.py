@@ -123,6 +123,7 @@ class ImuDriverNode(Node):
             "clipped_samples": s.clipped_samples, "status_word": f"0x{s.last_status_word:08X}",
             "malformed_messages": s.malformed_messages,
             "nonfinite_samples": s.nonfinite_samples, "time_jumps": s.time_jumps,
+            "duplicate_samples": s.duplicate_samples,
             "sessions": s.sessions, "disconnects": s.disconnects,
             "setup_failures": s.setup_failures, "device_errors": s.device_errors,
             "last_error": s.last_error, "output_warnings": "; ".join(s.output_warnings),

@@ -8,8 +8,8 @@ from pathlib import Path
 import numpy as np
 
 from imu_driver.driver import DriverConfig, ImuMeasurement, MtiDriver
-from imu_driver.mtdata2 import decode_mtdata2
-from imu_driver.xbus_framing import FrameParser
+from imu_driver.mtdata2 import Xdi, decode_mtdata2, encode_mtdata2
+from imu_driver.xbus_framing import Frame, FrameParser, Mid
 
 DATA = Path(__file__).resolve().parents[3].parent / "shared" / "data" / "xsens-mti-g-710"
 STF_START = 123_456_789  # the emulator's default SampleTimeFine of trajectory time 0
@@ -91,3 +91,25 @@ def test_sample_time_fine_wrap_on_the_line(start_emulator) -> None:
     device_s = np.array([m.device_time_s for m in got])
     assert np.allclose(np.diff(device_s), 0.0025)
     assert driver.stats.time_jumps == 0 and driver.stats.dropped_samples == 0
+
+
+def imu_frame(stf: int) -> Frame:
+    payload = encode_mtdata2([(Xdi.SAMPLE_TIME_FINE, stf), (Xdi.DELTA_Q, (1.0, 0.0, 0.0, 0.0)),
+                              (Xdi.DELTA_V, (0.0, 0.0, 0.0245))])
+    return Frame(0xFF, Mid.MTDATA2, payload)
+
+
+def test_device_clock_restart_is_a_time_jump_not_drops() -> None:
+    got: list[ImuMeasurement] = []
+    driver = MtiDriver(DriverConfig(port="unused"), got.append)
+    stfs = [10_000_000 + 25 * i for i in range(5)]
+    stfs += [100 + 25 * i for i in range(5)]  # restart: back to almost zero
+    stfs += [stfs[-1]]  # a duplicate
+    stfs += [2**31 + 25 * i for i in range(3)]  # a jump forward by days
+    stfs += [2**31 + 25 * 4]  # one sample lost
+    for i, stf in enumerate(stfs):
+        driver._handle(imu_frame(stf), 1.8e9 + 0.0025 * i)
+    s = driver.stats
+    assert s.time_jumps == 2 and s.duplicate_samples == 1 and s.dropped_samples == 1
+    assert len(got) == len(stfs) - 1
+    assert driver.clock.resets == 0  # restarted by the driver, not by the step detector
