@@ -191,10 +191,12 @@ class MtiEmulator:
         if args.truth_log:
             self.truth = open(args.truth_log, "w", buffering=1 << 16)
             self.truth.write("k,sample_time_fine,packet_counter,t_true_s,fault\n")
+        self.own_dir: Path | None = None
         if args.link:
             self.link = Path(args.link)
         else:
-            self.link = Path(tempfile.mkdtemp(prefix="mti-emulator-")) / "ttyMTI0"
+            self.own_dir = Path(tempfile.mkdtemp(prefix="mti-emulator-"))
+            self.link = self.own_dir / "ttyMTI0"
         if args.drop_port_at:
             self.port_drop_at_s: float | None = time.time() + args.drop_port_at
         else:
@@ -544,6 +546,9 @@ class MtiEmulator:
                 self.next_sample_k += 1
             self.flush_line(now)
         self.close_port()
+        self.link.unlink(missing_ok=True)
+        if self.own_dir is not None:
+            self.own_dir.rmdir()
         if self.truth is not None:
             self.truth.close()
 
