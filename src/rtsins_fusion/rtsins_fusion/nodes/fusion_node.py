@@ -17,6 +17,8 @@ import math
 import sys
 import time
 from collections import Counter
+from collections.abc import Callable
+from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PointStamped, PoseWithCovarianceStamped
@@ -112,7 +114,7 @@ class FusionNode(Node):
         self._arrived("rts")
         self._handle(self.session.add_rts_msg, msg)
 
-    def _handle(self, add, msg) -> None:
+    def _handle(self, add: Callable[[Any], list[FusionOutput]], msg: Any) -> None:
         try:
             outputs = add(msg)
         except Exception as exc:  # the node must outlive any single bad message

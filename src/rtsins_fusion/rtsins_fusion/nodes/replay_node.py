@@ -48,6 +48,7 @@ from rclpy.duration import Duration
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from rclpy.publisher import Publisher
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rosbags.rosbag2 import Reader
 from rosgraph_msgs.msg import Clock
@@ -172,7 +173,7 @@ class ReplayNode(Node):
         self._stop.set()
 
     # --- playing ---------------------------------------------------------------------------
-    def _publish(self, publisher, msg) -> bool:
+    def _publish(self, publisher: Publisher, msg: object) -> bool:
         """Publish; on a shut-down context (Ctrl-C, SIGTERM) stop playing instead of failing."""
         try:
             publisher.publish(msg)
