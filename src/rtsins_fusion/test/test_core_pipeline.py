@@ -164,3 +164,22 @@ def test_alignment_finds_any_yaw_with_a_small_eight():
     pos, att, _, last = _errors(_feed(pl, sim), sim)
     assert last.ready and 4.0 < pl.alignment_time_s < 7.0
     assert att < math.radians(1.0) and pos < 0.01
+
+
+def test_angles_only_default_sigmas_use_the_predicted_distance(sim):
+    """An angles-only epoch without sigmas gets the ATR part at the prism's distance."""
+    pl = FusionPipeline(sim.scenario.fusion_config())
+    out = []
+    for s in sim.imu:
+        out += pl.add_imu(s)
+        for o in [o for o in sim.rts if s.t_s - 1 / 400 < o.t_s <= s.t_s]:
+            if o.t_s > 10.0:
+                o = RtsObservation(o.t_s, o.hz_rad, o.zenith_rad, math.nan, False)
+            out += pl.add_rts(o)
+    out += pl.flush()
+    ups = [o.update for o in out if o.update is not None and o.t_s > 10.0]
+    assert ups and all(u.names == ("hz", "zenith") for u in ups)
+    cfg = sim.scenario.fusion_config()
+    sigma_zen = math.hypot(cfg.sigma_angle_rad, cfg.sigma_atr_m / 21.4)
+    # innovation SD = sqrt(R + H P H^T) >= the measurement SD, and near it (mm-level prior)
+    assert all(sigma_zen < u.innovation_sigma[1] < 2.5 * sigma_zen for u in ups)

@@ -30,10 +30,16 @@ _NAN3 = np.full(3, math.nan)
 
 
 def rts_measurement(
-    ob: RtsObservation, config: FusionConfig
+    ob: RtsObservation, config: FusionConfig, distance_hint_m: float = math.nan
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Observed ``[R, zeta, D]`` and their sigmas (config defaults where not given)."""
-    p = np.array([ob.hz_rad, ob.zenith_rad, ob.slope_distance_m if ob.distance_valid else 1.0])
+    """Observed ``[R, zeta, D]`` and their sigmas (config defaults where not given).
+
+    Without a distance, ``distance_hint_m`` (the predicted one) stands in for D, both in
+    the returned vector (unused by an angles-only update) and in the ATR part of the angle
+    sigmas.
+    """
+    dist = ob.slope_distance_m if ob.distance_valid else distance_hint_m
+    p = np.array([ob.hz_rad, ob.zenith_rad, dist])
     sig = obs.rts_sigmas(p, config.sigma_distance_m, config.sigma_angle_rad, config.sigma_atr_m)
     if config.use_observation_sigmas:
         given = np.array([ob.sigma_hz_rad, ob.sigma_zenith_rad, ob.sigma_distance_m])
@@ -282,7 +288,11 @@ class FusionPipeline:
         if c.model == "cartesian" and not ob.distance_valid:
             self.rejected["rts_no_distance_cartesian"] += 1
             return None
-        p, sig = rts_measurement(ob, c)
+        hint = math.nan
+        if not ob.distance_valid:
+            hint = float(np.linalg.norm(obs.prism_position(self._ekf.C[:1], self._ekf.r[:1],
+                                                            c.lever_arm)))
+        p, sig = rts_measurement(ob, c, hint)
         aligning = self.phase == "aligning"
         try:
             res, names, extra = rts_update(
