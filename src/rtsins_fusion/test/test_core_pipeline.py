@@ -183,3 +183,12 @@ def test_angles_only_default_sigmas_use_the_predicted_distance(sim):
     sigma_zen = math.hypot(cfg.sigma_angle_rad, cfg.sigma_atr_m / 21.4)
     # innovation SD = sqrt(R + H P H^T) >= the measurement SD, and near it (mm-level prior)
     assert all(sigma_zen < u.innovation_sigma[1] < 2.5 * sigma_zen for u in ups)
+
+
+def test_rts_without_imu_is_bounded_and_counted(sim):
+    pl = FusionPipeline(sim.scenario.fusion_config())
+    for s in sim.imu[:400]:
+        pl.add_imu(s)
+    for k in range(200):  # the IMU stopped, the RTS goes on
+        pl.add_rts(RtsObservation(1.0 + 0.1 * k, 0.36, 1.55, 21.4))
+    assert pl.rejected["rts_no_imu"] > 100

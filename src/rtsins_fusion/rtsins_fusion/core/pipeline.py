@@ -27,6 +27,7 @@ from rtsins_fusion.core.tip import tilt_angle, tip_point
 from rtsins_fusion.core.types import FusionOutput, ImuSample, RtsObservation, UpdateReport
 
 _NAN3 = np.full(3, math.nan)
+_MAX_PENDING_RTS = 64
 
 
 def rts_measurement(
@@ -198,6 +199,9 @@ class FusionPipeline:
         self._released_s = max(self._released_s, t_s)
         if kind == 1:
             self._pending_rts.append(item)  # waits for the IMU sample that covers it
+            if len(self._pending_rts) > _MAX_PENDING_RTS:  # the IMU has stopped
+                self._pending_rts.pop(0)
+                self.rejected["rts_no_imu"] += 1
             return []
         return self._process_imu(item)
 
