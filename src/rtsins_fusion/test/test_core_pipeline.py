@@ -191,4 +191,6 @@ def test_rts_without_imu_is_bounded_and_counted(sim):
         pl.add_imu(s)
     for k in range(200):  # the IMU stopped, the RTS goes on
         pl.add_rts(RtsObservation(1.0 + 0.1 * k, 0.36, 1.55, 21.4))
-    assert pl.rejected["rts_no_imu"] > 100
+    # what waits for the IMU is bounded by max_rts_lead_s, the rest is counted
+    assert len(pl._pending_rts) + len(pl._heap) <= 12
+    assert pl.rejected["rts_future"] >= 188

@@ -27,7 +27,6 @@ from rtsins_fusion.core.tip import tilt_angle, tip_point
 from rtsins_fusion.core.types import FusionOutput, ImuSample, RtsObservation, UpdateReport
 
 _NAN3 = np.full(3, math.nan)
-_MAX_PENDING_RTS = 64
 
 
 def rts_measurement(
@@ -163,7 +162,7 @@ class FusionPipeline:
             self.rejected["rts_nonfinite"] += 1
             return []
         if ob.t_s > self._newest_imu_s + self.config.max_rts_lead_s > -math.inf:
-            # far ahead of the IMU: a clock error, it would hold the buffer open
+            # far ahead of the IMU (a clock error, or the IMU stopped): it would wait forever
             self.rejected["rts_future"] += 1
             return []
         return self._push(float(ob.t_s), 1, ob, "rts")
@@ -199,9 +198,6 @@ class FusionPipeline:
         self._released_s = max(self._released_s, t_s)
         if kind == 1:
             self._pending_rts.append(item)  # waits for the IMU sample that covers it
-            if len(self._pending_rts) > _MAX_PENDING_RTS:  # the IMU has stopped
-                self._pending_rts.pop(0)
-                self.rejected["rts_no_imu"] += 1
             return []
         return self._process_imu(item)
 
