@@ -66,16 +66,21 @@ def bench_latency(params_file: Path) -> dict:
     """RTS published -> /fusion/odometry of that epoch received, ms (fusion node in a process)."""
     import dataclasses
 
-    import numpy as np
     import rclpy
     from nav_msgs.msg import Odometry
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.qos import QoSProfile, ReliabilityPolicy
     from sensor_msgs.msg import Imu
 
+    from rtsins_fusion.bagio.input_bag import imu_message, rts_message
+    from rtsins_fusion.bagio.typestore import smartpole_typestore
     from rtsins_fusion.core.simulation import Scenario, simulate_run
-    from rtsins_fusion.nodes.conversions import set_stamp, stamp_to_ns
+    from rtsins_fusion.graph_topics import IMU_TOPIC, RTS_TOPIC, TOPIC_TYPES
+    from rtsins_fusion.nodes.conversions import stamp_to_ns
     from rtsins_msgs.msg import RtsObservation
+
+    IMU_TYPE, RTS_TYPE = TOPIC_TYPES[IMU_TOPIC], TOPIC_TYPES[RTS_TOPIC]
+    store = smartpole_typestore()
 
     domain = random.randint(120, 230)
     env = dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
@@ -120,34 +125,22 @@ def bench_latency(params_file: Path) -> dict:
         events = sorted([(s.t_s, 0, s) for s in sim.imu] + [(o.t_s, 1, o) for o in sim.rts],
                         key=lambda e: (e[0], e[1]))
         t0 = time.time() + 0.2
+        t0_ns = round(t0 * 1e9)
         for t_s, kind, item in events:
             delay = t0 + t_s - time.time()
             if delay > 0:
                 time.sleep(delay)
-            stamp_ns = round((t0 + t_s) * 1e9)
+            # the same messages a simulated bag holds, published as CDR bytes
             if kind == 0:
-                msg = Imu()
-                set_stamp(msg.header.stamp, stamp_ns)
-                msg.header.frame_id = "imu_link"
-                g = np.asarray(item.gyro_rad_s) * [1, -1, -1]
-                a = np.asarray(item.accel_m_s2) * [1, -1, -1]
-                msg.angular_velocity.x, msg.angular_velocity.y, msg.angular_velocity.z = g
-                a_msg = msg.linear_acceleration
-                a_msg.x, a_msg.y, a_msg.z = a
-                imu_pub.publish(msg)
+                imu_pub.publish(bytes(store.serialize_cdr(imu_message(store, item, t0_ns),
+                                                          IMU_TYPE)))
             else:
-                msg = RtsObservation()
-                set_stamp(msg.header.stamp, stamp_ns)
-                msg.hz_rad, msg.zenith_rad = item.hz_rad, item.zenith_rad
-                msg.slope_distance_m = item.slope_distance_m
-                msg.distance_valid = msg.distance_new = True
-                msg.lock_state = RtsObservation.LOCK_IN
-                msg.sigma_hz_rad, msg.sigma_zenith_rad = item.sigma_hz_rad, item.sigma_zenith_rad
-                msg.sigma_distance_m = item.sigma_distance_m
+                stamp_ns = t0_ns + round(t_s * 1e9)
+                msg = rts_message(store, item, t0_ns, len(published), stamp_ns)
                 with lock:
                     published[stamp_ns] = time.time()
                     bisect.insort(keys, stamp_ns)
-                rts_pub.publish(msg)
+                rts_pub.publish(bytes(store.serialize_cdr(msg, RTS_TYPE)))
         time.sleep(1.0)
         executor.shutdown(timeout_sec=2.0)
     finally:

@@ -58,6 +58,7 @@ class FusionSession:
         self._earlier_updates = 0
         self._last_update_s = -math.inf
         self._reported: Counter[str] = Counter()
+        self._reported_total = 0
 
     def add_imu_msg(self, msg: Any) -> list[FusionOutput]:
         """Convert and queue one ``sensor_msgs/Imu``; return the outputs that became due."""
@@ -105,6 +106,12 @@ class FusionSession:
 
     def new_rejections(self) -> dict[str, int]:
         """Rejections since the previous call, by reason (for log messages)."""
+        # called once per message: compare the totals first, build dicts only on a change
+        total = (self.pipeline.rejected.total() + self.boundary_rejected.total()
+                 + self._earlier_rejected.total())
+        if total == self._reported_total:
+            return {}
+        self._reported_total = total
         now = Counter(self.rejected())
         new = {k: v - self._reported[k] for k, v in now.items() if v > self._reported[k]}
         self._reported = now

@@ -35,6 +35,7 @@ from tqdm import tqdm
 from rtsins_fusion import fusion_parameters
 from rtsins_fusion.bagio.from_rclpy import to_rosbags
 from rtsins_fusion.bagio.typestore import smartpole_typestore
+from rtsins_fusion.core.frames import l_to_enu
 from rtsins_fusion.core.types import FusionOutput
 from rtsins_fusion.fusion_session import FusionSession
 from rtsins_fusion.graph_profile import resolve_file
@@ -45,8 +46,8 @@ from rtsins_fusion.graph_topics import (
     TIP_TOPIC,
     TOPIC_TYPES,
 )
-from rtsins_fusion.nodes.conversions import s_to_ns
-from rtsins_fusion.nodes.output_messages import output_messages
+from rtsins_fusion.nodes.conversions import quaternion_enu_flu_xyzw, s_to_ns
+from rtsins_fusion.nodes.output_messages import has_pose, output_messages
 from rtsins_msgs.msg import RtsObservation
 
 DEFAULT_PARAMS = "pkg://rtsins_fusion/config/fusion.yaml"
@@ -84,14 +85,14 @@ class OfflineResult:
 
 def csv_row(out: FusionOutput) -> list[str]:
     """One CSV row of an output, in rts_enu (z up); floats at full precision."""
-    flip = np.array([1.0, -1.0, -1.0])
-    tip = flip * np.asarray(out.tip_m)
+    tip = l_to_enu(out.tip_m)
     sd = np.sqrt(np.abs(np.diag(np.asarray(out.tip_covariance_m2))))
-    pos = flip * np.asarray(out.position_m)
-    w, x, y, z = (float(v) for v in out.quaternion_wxyz)
+    pos = l_to_enu(out.position_m)
+    quaternion = (quaternion_enu_flu_xyzw(out.quaternion_wxyz) if has_pose(out)
+                  else (math.nan,) * 4)
     rep = out.update
     values: list[Any] = [
-        out.t_s, out.phase, int(out.ready), *tip, *sd, *pos, x, -y, -z, w,
+        out.t_s, out.phase, int(out.ready), *tip, *sd, *pos, *quaternion,
         out.tilt_rad, out.yaw_sd_rad, int(rep is not None),
         int(bool(rep.lom_rejected)) if rep else 0,
         int(np.sum(rep.rejected)) if rep else 0,

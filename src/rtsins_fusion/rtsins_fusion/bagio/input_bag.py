@@ -22,10 +22,10 @@ import numpy as np
 from rosbags.rosbag2 import StoragePlugin, Writer
 
 from rtsins_fusion.bagio.typestore import smartpole_typestore
+from rtsins_fusion.core.frames import frd_to_flu
 from rtsins_fusion.core.types import ImuSample, RtsObservation
 from rtsins_fusion.graph_topics import IMU_TOPIC, RTS_TOPIC, TOPIC_TYPES
 
-FLIP_YZ = np.array([1.0, -1.0, -1.0])
 #: A plausible host time of trajectory time 0 (2023-11-14), so stamps look like real ones.
 DEFAULT_T0_NS = 1_700_000_000_000_000_000
 RETURN_CODE_NO_DISTANCE = 1285  # GeoCOM: angles only, no distance
@@ -65,8 +65,8 @@ def imu_message(store, sample: ImuSample, t0_ns: int, frame_id: str = "imu_link"
     """Core IMU sample (FRD) -> rosbags ``sensor_msgs/Imu`` (FLU, REP-145)."""
     T = store.types
     Vector3 = T["geometry_msgs/msg/Vector3"]
-    g = np.asarray(sample.gyro_rad_s, dtype=float) * FLIP_YZ
-    a = np.asarray(sample.accel_m_s2, dtype=float) * FLIP_YZ
+    g = frd_to_flu(sample.gyro_rad_s)
+    a = frd_to_flu(sample.accel_m_s2)
     unknown = np.zeros(9)
     unknown[0] = -1.0  # no orientation (interfaces.md)
     return T["sensor_msgs/msg/Imu"](

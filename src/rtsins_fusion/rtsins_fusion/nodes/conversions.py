@@ -21,13 +21,11 @@ from typing import Any
 
 import numpy as np
 
+from rtsins_fusion.core.filter import ATT, N_STATES, POS, VEL
+from rtsins_fusion.core.frames import FLIP_YZ, flu_to_frd, l_to_enu, quaternion_to_matrix, skew
 from rtsins_fusion.core.types import FusionOutput, ImuSample, RtsObservation
 
-FLIP_YZ = np.array([1.0, -1.0, -1.0])
 _D = np.diag(FLIP_YZ)
-# error-state layout of the core (FusionOutput.covariance): phi, dv, dr, dba, dbg
-ATT, VEL, POS = slice(0, 3), slice(3, 6), slice(6, 9)
-N_STATES = 15
 #: The filter output has no angular rate: twist.angular is zero with this variance (unknown).
 UNKNOWN_VARIANCE = 1.0e6
 LOCK_IN = 1  # rtsins_msgs/RtsObservation.LOCK_IN
@@ -71,8 +69,8 @@ def imu_from_msg(msg: Any) -> ImuSample:
     w, a = msg.angular_velocity, msg.linear_acceleration
     return ImuSample(
         t_s=stamp_to_s(msg.header.stamp),
-        gyro_rad_s=np.array([w.x, w.y, w.z], dtype=float) * FLIP_YZ,
-        accel_m_s2=np.array([a.x, a.y, a.z], dtype=float) * FLIP_YZ,
+        gyro_rad_s=flu_to_frd(np.array([w.x, w.y, w.z], dtype=float)),
+        accel_m_s2=flu_to_frd(np.array([a.x, a.y, a.z], dtype=float)),
     )
 
 
@@ -116,16 +114,6 @@ def quaternion_enu_flu_xyzw(q_wxyz_l_frd: np.ndarray) -> tuple[float, float, flo
     return (x / norm, -y / norm, -z / norm, w / norm)
 
 
-def rotation_matrix_wxyz(q: np.ndarray) -> np.ndarray:
-    """Rotation matrix of a unit quaternion (w, x, y, z)."""
-    w, x, y, z = (float(v) for v in q / np.linalg.norm(q))
-    return np.array([
-        [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-        [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-        [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
-    ])
-
-
 def pose_covariance_enu(out: FusionOutput) -> np.ndarray:
     """6x6 covariance (x, y, z, rot x, rot y, rot z) of the IMU pose in rts_enu."""
     J = np.zeros((6, N_STATES))
@@ -143,7 +131,7 @@ def tip_pose_covariance_enu(out: FusionOutput) -> np.ndarray:
     P = np.asarray(out.covariance)
     lever_l = np.asarray(out.tip_m) - np.asarray(out.position_m)
     J_tip = np.zeros((3, N_STATES))
-    J_tip[:, ATT] = -_skew(lever_l)
+    J_tip[:, ATT] = -skew(lever_l)
     J_tip[:, POS] = np.eye(3)
     cross = J_tip @ P[:, ATT]
     cov_l = np.zeros((6, 6))
@@ -157,7 +145,7 @@ def tip_pose_covariance_enu(out: FusionOutput) -> np.ndarray:
 
 def twist_flu(out: FusionOutput) -> tuple[np.ndarray, np.ndarray]:
     """Velocity in base_link (FLU) and the 6x6 twist covariance (angular part unknown)."""
-    C = rotation_matrix_wxyz(np.asarray(out.quaternion_wxyz))
+    C = quaternion_to_matrix(np.asarray(out.quaternion_wxyz))
     J = _D @ C.T  # l -> body FRD -> FLU
     v = J @ np.asarray(out.velocity_m_s)
     cov = np.zeros((6, 6))
@@ -171,7 +159,7 @@ def fill_odometry(msg: Any, out: FusionOutput, world_frame: str, body_frame: str
     set_stamp(msg.header.stamp, s_to_ns(out.t_s))
     msg.header.frame_id = world_frame
     msg.child_frame_id = body_frame
-    _set_xyz(msg.pose.pose.position, FLIP_YZ * np.asarray(out.position_m))
+    _set_xyz(msg.pose.pose.position, l_to_enu(out.position_m))
     _set_quaternion(msg.pose.pose.orientation, quaternion_enu_flu_xyzw(out.quaternion_wxyz))
     msg.pose.covariance = _flat36(pose_covariance_enu(out))
     v, twist_cov = twist_flu(out)
@@ -185,7 +173,7 @@ def fill_tip(msg: Any, out: FusionOutput, world_frame: str) -> Any:
     """Fill a ``geometry_msgs/PointStamped`` with the tip in rts_enu."""
     set_stamp(msg.header.stamp, s_to_ns(out.t_s))
     msg.header.frame_id = world_frame
-    _set_xyz(msg.point, FLIP_YZ * np.asarray(out.tip_m))
+    _set_xyz(msg.point, l_to_enu(out.tip_m))
     return msg
 
 
@@ -193,7 +181,7 @@ def fill_tip_covariance(msg: Any, out: FusionOutput, world_frame: str) -> Any:
     """Fill a ``geometry_msgs/PoseWithCovarianceStamped``: tip position, pole attitude."""
     set_stamp(msg.header.stamp, s_to_ns(out.t_s))
     msg.header.frame_id = world_frame
-    _set_xyz(msg.pose.pose.position, FLIP_YZ * np.asarray(out.tip_m))
+    _set_xyz(msg.pose.pose.position, l_to_enu(out.tip_m))
     _set_quaternion(msg.pose.pose.orientation, quaternion_enu_flu_xyzw(out.quaternion_wxyz))
     msg.pose.covariance = _flat36(tip_pose_covariance_enu(out))
     return msg
@@ -256,10 +244,6 @@ def _flat36(m: np.ndarray) -> np.ndarray:
 
 def _sym(m: np.ndarray) -> np.ndarray:
     return 0.5 * (m + m.T)
-
-
-def _skew(v: np.ndarray) -> np.ndarray:
-    return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
 
 
 def _u32(n: int) -> int:
