@@ -8,9 +8,10 @@
 - ``driver_*``: the driver against ``mti-emulator`` over a real pseudo-terminal at 400 Hz with
   2 ms of uniform line jitter and 50 ppm clock drift: samples delivered per second, lost
   samples, CPU time of the process per sample, and the stamp error (stamp - true sample time)
-  after convergence. The error's mean is the latency floor of the host's pty path (never
-  observable from the data); ``stamp_error_minus_floor_*`` removes the floor measured in a
-  jitter-free run, as a deployment does with its ``latency_s`` parameter.
+  after 10 s and after 60 s (the clock model's window full). What remains is mostly the
+  latency floor of the host's pty path (never observable from the data);
+  ``stamp_error_minus_floor_*`` removes the floor measured in a jitter-free run, as a
+  deployment does with its ``latency_s`` parameter.
 - ``node_cpu_share_of_one_core_at_400hz``: the whole ``imu_driver_node`` process (reader,
   rclpy publish of every sample, diagnostics) against the emulator.
 """
@@ -100,19 +101,25 @@ def driver_run(seconds: float, jitter_ms: float,
     stfs = [m.sample_time_fine for m in got]
     sent = [s for s in truth if stfs[0] <= s <= stfs[-1]]
     err = np.array([m.stamp_s - truth[m.sample_time_fine] for m in got])
-    skip = 400 * 10  # convergence
-    late = err[skip:] if len(err) > 2 * skip else err[len(err) // 2:]
-    return {
+    figures: dict[str, Any] = {
         "samples_per_s": (n1 - n0) / (t1 - t0),
         "samples_lost": len(sent) - len(set(stfs)),
         "cpu_us_per_sample": 1e6 * (cpu1 - cpu0) / max(1, n1 - n0),
-        "stamp_error_mean_s": float(late.mean()),
-        "stamp_error_std_s": float(late.std()),
-        "stamp_error_max_abs_s": float(np.abs(late).max()),
-        "stamp_error_p99_abs_s": float(np.percentile(np.abs(late), 99)),
         "drift_ppm_estimated": driver.clock.state().drift_ppm,
         "seconds": seconds,
-    }, late
+    }
+    # after the model's first blocks (10 s), and once its 60 s window is full
+    for label, skip_s in (("", 10.0), ("window_full_", 60.0)):
+        late = err[int(400 * skip_s):]
+        if len(late) < 400 * 10:
+            continue
+        figures.update({
+            f"stamp_error_{label}mean_s": float(late.mean()),
+            f"stamp_error_{label}std_s": float(late.std()),
+            f"stamp_error_{label}max_abs_s": float(np.abs(late).max()),
+            f"stamp_error_{label}p99_abs_s": float(np.percentile(np.abs(late), 99)),
+        })
+    return figures, err[4000:]
 
 
 def node_cpu(seconds: float = 15.0) -> dict[str, float]:
@@ -140,10 +147,10 @@ def node_cpu(seconds: float = 15.0) -> dict[str, float]:
     return {"node_cpu_share_of_one_core_at_400hz": share}
 
 
-def run(seconds: float = 60.0) -> dict[str, Any]:
-    """All figures (about ``1.3 * seconds`` + 10 s)."""
+def run(seconds: float = 120.0) -> dict[str, Any]:
+    """All figures (about ``seconds + 70`` s)."""
     out: dict[str, Any] = decoder_throughput()
-    floor, _ = driver_run(max(seconds / 3, 25.0), 0.0, 0.0)
+    floor, _ = driver_run(30.0, 0.0, 0.0)
     figures, late = driver_run(seconds, 2.0, 50.0)
     out.update({f"driver_{k}": v for k, v in figures.items()})
     out.update(node_cpu())
@@ -156,7 +163,7 @@ def run(seconds: float = 60.0) -> dict[str, Any]:
 
 def main() -> int:
     """Print the figures as JSON."""
-    seconds = float(sys.argv[1]) if len(sys.argv) > 1 else 60.0
+    seconds = float(sys.argv[1]) if len(sys.argv) > 1 else 120.0
     print(json.dumps(run(seconds), indent=2))
     return 0
 
