@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import shutil
 import subprocess
 import sys
 import time
@@ -21,8 +22,11 @@ def test_node_publishes_calibrated_imu_and_diagnostics(start_emulator, tmp_path:
     calib = tmp_path / "calib.yaml"
     calib.write_text("bias_m_s2: [0.0, 0.0, 0.19335]\n"
                      "matrix: [[1, 0, 0], [0, 1, 0], [0, 0, 2]]\n")
+    # the installed console script when the workspace is built, else the module
+    entry = shutil.which("imu_driver_node")
+    command = [entry] if entry else [sys.executable, "-m", "imu_driver.node"]
     node = subprocess.Popen(
-        [sys.executable, "-m", "imu_driver.node", "--ros-args", "-p", f"port:={emu.port}",
+        [*command, "--ros-args", "-p", f"port:={emu.port}",
          "-p", f"calibration_file:={calib}", "-p", "frame_id:=imu_link"],
         stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     imus: list[Imu] = []
