@@ -80,6 +80,7 @@ class DriverStats:
     duplicate_samples: int = 0
     clipped_samples: int = 0
     device_errors: int = 0
+    internal_errors: int = 0
     unexpected_wakeups: int = 0
     last_error: str = ""
     last_status_word: int = 0
@@ -152,12 +153,15 @@ class MtiDriver:
         while not self._stop.is_set():
             try:
                 self._session()
-            except (serial.SerialException, OSError, DeviceError, DeviceLostError) as exc:
+            except Exception as exc:  # the reader must outlive any failure
                 self.stats.last_error = f"{type(exc).__name__}: {exc}"
-                if isinstance(exc, DeviceError) and not self.connected.is_set():
-                    self.stats.setup_failures += 1
-                elif self.connected.is_set():
+                if not isinstance(exc, serial.SerialException | OSError | DeviceError |
+                                  DeviceLostError):
+                    self.stats.internal_errors += 1
+                if self.connected.is_set():
                     self.stats.disconnects += 1
+                else:
+                    self.stats.setup_failures += 1
             finally:
                 self.connected.clear()
                 if self._port is not None:
@@ -196,7 +200,7 @@ class MtiDriver:
             # time of the whole read: no byte of the chunk arrived after it
             arrival = time.time()
             if not chunk:
-                if time.monotonic() - last_data > cfg.stall_timeout_s:
+                if time.monotonic() - last_data > max(cfg.stall_timeout_s, 5.0 / cfg.rate_hz):
                     raise DeviceLostError("no data from the device")
                 continue
             last_data = time.monotonic()

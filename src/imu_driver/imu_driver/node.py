@@ -126,6 +126,7 @@ class ImuDriverNode(Node):
             "duplicate_samples": s.duplicate_samples,
             "sessions": s.sessions, "disconnects": s.disconnects,
             "setup_failures": s.setup_failures, "device_errors": s.device_errors,
+            "internal_errors": s.internal_errors,
             "last_error": s.last_error, "output_warnings": "; ".join(s.output_warnings),
             "temperature_c": f"{s.last_temperature_c:.2f}", "frames": f.frames,
             "checksum_errors": f.checksum_errors, "length_errors": f.length_errors,

@@ -113,3 +113,24 @@ def test_device_clock_restart_is_a_time_jump_not_drops() -> None:
     assert s.time_jumps == 2 and s.duplicate_samples == 1 and s.dropped_samples == 1
     assert len(got) == len(stfs) - 1
     assert driver.clock.resets == 0  # restarted by the driver, not by the step detector
+
+
+def test_a_failing_consumer_does_not_kill_the_reader(start_emulator) -> None:
+    emu = start_emulator()
+    got: list[ImuMeasurement] = []
+
+    def consumer(m: ImuMeasurement) -> None:
+        if not got:
+            got.append(m)
+            raise RuntimeError("consumer bug")
+        got.append(m)
+
+    driver = MtiDriver(DriverConfig(port=emu.port), consumer)
+    driver.start()
+    deadline = time.monotonic() + 30
+    while len(got) < 400 and time.monotonic() < deadline:
+        time.sleep(0.05)
+    driver.stop()
+    assert len(got) >= 400
+    assert driver.stats.internal_errors == 1 and driver.stats.sessions >= 2
+    assert "consumer bug" in driver.stats.last_error
