@@ -285,6 +285,9 @@ def decode_packets(data: bytes | memoryview) -> list[Packet]:
 def decode_mtdata2(data: bytes | memoryview) -> dict[str, Any]:
     """Decode an MTData2 payload to ``{output name: value}``; unknown packets are skipped.
 
+    The driver's hot path: the same walk as `decode_packets`, written out because building a
+    `Packet` per packet and a dict from them costs 40 % of the decoding throughput.
+
     Raises
     ------
     MtData2Error
