@@ -32,6 +32,15 @@ ATT, VEL, POS, BA, BG = slice(0, 3), slice(3, 6), slice(6, 9), slice(9, 12), sli
 _EYE15 = np.eye(N_STATES)
 
 
+def _block_index(rows: slice, cols: slice) -> np.ndarray:
+    r, c = np.mgrid[rows, cols]
+    return (r * N_STATES + c).reshape(-1)
+
+
+#: flat indices of the blocks of T the hot path writes: ATT x BG, VEL x BA, VEL x ATT
+_T_IDX = np.concatenate([_block_index(ATT, BG), _block_index(VEL, BA), _block_index(VEL, ATT)])
+
+
 @dataclass(frozen=True)
 class ImuNoise:
     """Continuous-time PSDs of the IMU model (F-Table 1), as square roots."""
@@ -105,31 +114,90 @@ class BatchEKF:
         g_l: np.ndarray,
         omega_ie_l: np.ndarray | None = None,
     ) -> None:
-        self.C = np.array(C, dtype=float).reshape(-1, 3, 3)
-        n = self.C.shape[0]
-        self.v = np.array(v, dtype=float).reshape(n, 3)
-        self.r = np.array(r, dtype=float).reshape(n, 3)
-        self.ba = np.array(ba, dtype=float).reshape(n, 3)
-        self.bg = np.array(bg, dtype=float).reshape(n, 3)
+        C = np.array(C, dtype=float).reshape(-1, 3, 3)
+        n = C.shape[0]
+        # one buffer per member, [C (9) | v | r | omega_b | ba | bg]: the single-filter hot
+        # path reads it with one call and writes C, v, r, omega_b with one more
+        self._x = np.zeros((n, 24))
+        self.C = C
+        self.v = v
+        self.r = r
+        self.ba = ba
+        self.bg = bg
         self.P = np.array(P, dtype=float).reshape(n, N_STATES, N_STATES)
         self.t_s = float(t_s)
         self.noise = noise
         self.g_l = np.asarray(g_l, dtype=float)
+        self._g = tuple(self.g_l.tolist())
         self.omega_ie_l = None if omega_ie_l is None else np.asarray(omega_ie_l, dtype=float)
         self._q_diag = noise.q_diag()
         self._diag = np.arange(N_STATES)
         # preallocated buffers of the single-filter fast path (T = I + F dt, F-eq 5-7)
         self._T = np.eye(N_STATES)
+        self._T_flat = self._T.reshape(-1)
         self._TP = np.empty((N_STATES, N_STATES))
         self._dt_cached = math.nan
         self._qdt = self._q_diag * 0.0
-        # bias-corrected rate of the last prediction (GNSS velocity model, F-eq 11)
-        self.omega_b = np.zeros((n, 3))
+
+    # nominal state: views into the buffer; assigning copies the values in
+    @property
+    def C(self) -> np.ndarray:  # noqa: N802 (the paper's symbol)
+        """Attitude ``C_b^l`` (N, 3, 3)."""
+        return self._x[:, 0:9].reshape(-1, 3, 3)
+
+    @C.setter
+    def C(self, value: np.ndarray) -> None:  # noqa: N802
+        self._x[:, 0:9] = np.broadcast_to(value, (self._x.shape[0], 3, 3)).reshape(-1, 9)
+
+    @property
+    def v(self) -> np.ndarray:
+        """Velocity, l-frame (N, 3)."""
+        return self._x[:, 9:12]
+
+    @v.setter
+    def v(self, value: np.ndarray) -> None:
+        self._x[:, 9:12] = value
+
+    @property
+    def r(self) -> np.ndarray:
+        """IMU position, l-frame (N, 3)."""
+        return self._x[:, 12:15]
+
+    @r.setter
+    def r(self, value: np.ndarray) -> None:
+        self._x[:, 12:15] = value
+
+    @property
+    def omega_b(self) -> np.ndarray:
+        """Bias-corrected rate of the last prediction (GNSS velocity model, F-eq 11)."""
+        return self._x[:, 15:18]
+
+    @omega_b.setter
+    def omega_b(self, value: np.ndarray) -> None:
+        self._x[:, 15:18] = value
+
+    @property
+    def ba(self) -> np.ndarray:
+        """Accelerometer bias estimate (N, 3)."""
+        return self._x[:, 18:21]
+
+    @ba.setter
+    def ba(self, value: np.ndarray) -> None:
+        self._x[:, 18:21] = value
+
+    @property
+    def bg(self) -> np.ndarray:
+        """Gyro bias estimate (N, 3)."""
+        return self._x[:, 21:24]
+
+    @bg.setter
+    def bg(self, value: np.ndarray) -> None:
+        self._x[:, 21:24] = value
 
     @property
     def n(self) -> int:
         """Number of filters in the batch."""
-        return self.C.shape[0]
+        return self._x.shape[0]
 
     def select(self, index: np.ndarray | list[int] | int) -> BatchEKF:
         """A new batch holding copies of the chosen members."""
@@ -186,7 +254,7 @@ class BatchEKF:
             raise FilterInputError("IMU sample is not finite")
         omega = gyro - self.bg
         f_b = accel - self.ba
-        C0 = self.C
+        C0 = self.C.copy()  # a view of the buffer would change with the assignment below
         self.C, self.v, self.r, f_l = mechanize(
             C0, self.v, self.r, omega, f_b, dt_s, self.g_l, self.omega_ie_l
         )
@@ -205,12 +273,11 @@ class BatchEKF:
         3-vectors and 3x3 products in Python floats; the covariance as ``T P T^T`` with two
         15x15 products into preallocated buffers.
         """
-        bg = self.bg[0].tolist()
-        ba = self.ba[0].tolist()
-        wx, wy, wz = gyro[0] - bg[0], gyro[1] - bg[1], gyro[2] - bg[2]
-        fx, fy, fz = accel[0] - ba[0], accel[1] - ba[1], accel[2] - ba[2]
+        (c00, c01, c02, c10, c11, c12, c20, c21, c22, vx, vy, vz, rx, ry, rz, _, _, _,
+         bax, bay, baz, bgx, bgy, bgz) = self._x[0].tolist()
+        wx, wy, wz = gyro[0] - bgx, gyro[1] - bgy, gyro[2] - bgz
+        fx, fy, fz = accel[0] - bax, accel[1] - bay, accel[2] - baz
         e00, e01, e02, e10, e11, e12, e20, e21, e22 = rodrigues(wx * dt, wy * dt, wz * dt)
-        (c00, c01, c02), (c10, c11, c12), (c20, c21, c22) = self.C[0].tolist()
         n00 = c00 * e00 + c01 * e10 + c02 * e20
         n01 = c00 * e01 + c01 * e11 + c02 * e21
         n02 = c00 * e02 + c01 * e12 + c02 * e22
@@ -224,23 +291,21 @@ class BatchEKF:
         lx = 0.5 * ((c00 + n00) * fx + (c01 + n01) * fy + (c02 + n02) * fz)
         ly = 0.5 * ((c10 + n10) * fx + (c11 + n11) * fy + (c12 + n12) * fz)
         lz = 0.5 * ((c20 + n20) * fx + (c21 + n21) * fy + (c22 + n22) * fz)
-        gx, gy, gz = self.g_l.tolist()
-        vx, vy, vz = self.v[0].tolist()
+        gx, gy, gz = self._g
         nvx, nvy, nvz = vx + dt * (lx + gx), vy + dt * (ly + gy), vz + dt * (lz + gz)
-        rx, ry, rz = self.r[0].tolist()
         h = 0.5 * dt
-        self.C[0] = ((n00, n01, n02), (n10, n11, n12), (n20, n21, n22))
-        self.v[0] = (nvx, nvy, nvz)
-        self.r[0] = (rx + h * (vx + nvx), ry + h * (vy + nvy), rz + h * (vz + nvz))
-        self.omega_b[0] = (wx, wy, wz)
-        # T = I + F dt (F-eq 5-7), written into its preallocated buffer block by block
+        self._x[0, 0:18] = (n00, n01, n02, n10, n11, n12, n20, n21, n22, nvx, nvy, nvz,
+                            rx + h * (vx + nvx), ry + h * (vy + nvy), rz + h * (vz + nvz),
+                            wx, wy, wz)
+        # T = I + F dt (F-eq 5-7): -C dt twice, -[f_l]x dt, written with one call
+        m00, m01, m02 = -dt * c00, -dt * c01, -dt * c02
+        m10, m11, m12 = -dt * c10, -dt * c11, -dt * c12
+        m20, m21, m22 = -dt * c20, -dt * c21, -dt * c22
+        ax, ay, az = dt * lx, dt * ly, dt * lz
         T = self._T
-        mc = ((-dt * c00, -dt * c01, -dt * c02), (-dt * c10, -dt * c11, -dt * c12),
-              (-dt * c20, -dt * c21, -dt * c22))
-        T[ATT, BG] = mc
-        T[VEL, BA] = mc
-        T[VEL, ATT] = ((0.0, dt * lz, -dt * ly), (-dt * lz, 0.0, dt * lx),
-                       (dt * ly, -dt * lx, 0.0))  # -[f_l]x dt
+        self._T_flat[_T_IDX] = (m00, m01, m02, m10, m11, m12, m20, m21, m22,
+                                m00, m01, m02, m10, m11, m12, m20, m21, m22,
+                                0.0, az, -ay, -az, 0.0, ax, ay, -ax, 0.0)
         if dt != self._dt_cached:
             T[POS, VEL] = dt * np.eye(3)
             self._qdt = self._q_diag * dt
