@@ -10,5 +10,6 @@ imu_driver:
     number_format: float32        # float32 | fp1220 | fp1632 | float64
     gyro_noise_density_rad_s_sqrt_hz: 1.22e-4   # MTi-600 datasheet, 0.007 deg/s/sqrt(Hz)
     accel_noise_density_m_s2_sqrt_hz: 5.9e-4    # MTi-600 datasheet, 60 ug/sqrt(Hz)
-    orientation_variance_rad2: -1.0             # -1: orientation unavailable (REP-145)
+    publish_orientation: false    # true: request the MTi's Quaternion (sensor in ENU) and publish it
+    orientation_variance_rad2: 3.0e-4           # used with publish_orientation (about 1 deg)
     latency_s: 0.0                # fixed latency beyond the frame's byte time (calibrate)

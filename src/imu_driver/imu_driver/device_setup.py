@@ -94,8 +94,10 @@ def parse_output_configuration(data: bytes) -> list[tuple[int, int | None]]:
 
 
 def imu_outputs(rate_hz: int, delta: bool = True, rate: bool = True, temperature: bool = True,
-                number_format: int = 0) -> list[tuple[int, int | None]]:
-    """The driver's output set: counter, time, delta and/or rate outputs, status, temperature."""
+                number_format: int = 0, orientation: bool = False
+                ) -> list[tuple[int, int | None]]:
+    """The driver's output set: counter, time, delta and/or rate outputs, status, temperature,
+    and the device's orientation quaternion (sensor frame in ENU) when asked for."""
     pairs: list[tuple[int, int | None]] = [(Xdi.PACKET_COUNTER, None),
                                            (Xdi.SAMPLE_TIME_FINE, None)]
     if delta:
@@ -103,6 +105,8 @@ def imu_outputs(rate_hz: int, delta: bool = True, rate: bool = True, temperature
     if rate:
         pairs += [(Xdi.RATE_OF_TURN | number_format, rate_hz),
                   (Xdi.ACCELERATION | number_format, rate_hz)]
+    if orientation:
+        pairs.append((Xdi.QUATERNION | number_format, rate_hz))
     pairs.append((Xdi.STATUS_WORD, None))
     if temperature:
         pairs.append((Xdi.TEMPERATURE | number_format, rate_hz))

@@ -42,6 +42,7 @@ class DriverConfig:
     request_delta: bool = True
     request_rate: bool = True
     temperature: bool = True
+    orientation: bool = False  # also request the device's Quaternion output (AHRS units)
     number_format: str = "float32"
     latency_s: float = 0.0  # fixed device + host latency beyond the frame's byte time
     stall_timeout_s: float = 1.0
@@ -62,6 +63,7 @@ class ImuMeasurement:
     status_word: int
     temperature_c: float | None
     clock_converged: bool
+    orientation_wxyz: tuple[float, float, float, float] | None = None  # sensor in ENU
 
 
 @dataclass
@@ -128,7 +130,7 @@ class MtiDriver:
         self._port: serial.Serial | None = None
         fmt = NUMBER_FORMATS[config.number_format]
         self.outputs = imu_outputs(config.rate_hz, config.request_delta, config.request_rate,
-                                   config.temperature, fmt)
+                                   config.temperature, fmt, config.orientation)
         self._step_ticks = STF_HZ / config.rate_hz
         self._max_step_ticks = MAX_GAP_S * STF_HZ
         self._dt_s = 1.0 / config.rate_hz
@@ -256,7 +258,7 @@ class MtiDriver:
             stats.last_temperature_c = temperature
         self.on_measurement(ImuMeasurement(
             self.clock.stamp(device_s), device_s, stf, values.get("packet_counter"), gyro, accel,
-            status, temperature, self.clock.converged))
+            status, temperature, self.clock.converged, values.get("quaternion")))
 
     def _imu_vectors(self, values: dict) -> tuple[np.ndarray, np.ndarray]:
         """Angular rate and specific force of a message, from the preferred outputs."""

@@ -155,6 +155,14 @@ def delta_q(gyro_rad_s: np.ndarray, dt_s: float) -> tuple[float, float, float, f
     return (math.cos(angle / 2), *(math.sin(angle / 2) * axis).tolist())
 
 
+def quaternion_product(p: np.ndarray, q: tuple[float, ...] | np.ndarray) -> np.ndarray:
+    """Hamilton product ``p * q`` of (w, x, y, z) quaternions."""
+    pw, px, py, pz = p
+    qw, qx, qy, qz = q
+    return np.array([pw * qw - px * qx - py * qy - pz * qz, pw * qx + px * qw + py * qz - pz * qy,
+                     pw * qy - px * qz + py * qw + pz * qx, pw * qz + px * qy - py * qx + pz * qw])
+
+
 class MtiEmulator:
     """The emulated device: pseudo-terminal, Xbus state machine, sample clock and faults."""
 
@@ -184,6 +192,7 @@ class MtiEmulator:
         self.port_back_s: float | None = None
         self.next_sample_k = 0
         self.packet_counter = 0
+        self.orientation = np.array([1.0, 0.0, 0.0, 0.0])  # sensor frame in ENU
         self.master = -1
         self.slave = -1
         self.running = True
@@ -366,6 +375,9 @@ class MtiEmulator:
                 status |= STATUS_CLIP_BIT | 1 << (STATUS_CLIP_GYR_X_BIT + axis)
         accel = np.clip(accel, -ACC_RANGE_M_S2, ACC_RANGE_M_S2)
         gyro = np.clip(gyro, -GYR_RANGE_RAD_S, GYR_RANGE_RAD_S)
+        # orientation: the rate integrated from level and heading 0 (no filter corrections)
+        self.orientation = quaternion_product(self.orientation, delta_q(gyro, dt))
+        self.orientation /= np.linalg.norm(self.orientation)
         stf = self.sample_time_fine(k)
         packets: list[tuple[int, Any]] = []
         for xdi, out_rate in self.outputs:
@@ -389,6 +401,8 @@ class MtiEmulator:
                 value = delta_q(gyro, dt)
             elif kind == Xdi.DELTA_V:
                 value = (accel * dt).tolist()
+            elif kind == Xdi.QUATERNION:
+                value = tuple(self.orientation.tolist())
             elif kind == Xdi.TEMPERATURE:
                 value = 31.5
             elif kind == Xdi.MAGNETIC_FIELD:

@@ -5,7 +5,8 @@ reads about +9.81 m/s^2 on z; angular rate in rad/s) in ``frame_id`` (default ``
 The MTi's sensor frame is x forward, y left, z up, which is the REP-103 body frame (FLU), so the
 vectors are published as the device reports them (after the accelerometer calibration, if one
 is given). header.stamp is the sample's time on the host clock from the clock model. The
-orientation is not estimated by this driver: orientation_covariance[0] = -1.
+orientation is the device's own (sensor frame in ENU, as REP-145 wants) only with
+``publish_orientation``; otherwise orientation_covariance[0] = -1.
 
 ``/diagnostics`` (1 Hz) carries the framing and sample counters, the status word (clipping),
 dropped samples, reconnects and the clock model's state.
@@ -51,7 +52,8 @@ class ImuDriverNode(Node):
         number_format = p("number_format", "float32").value
         gyro_nd = p("gyro_noise_density_rad_s_sqrt_hz", GYRO_NOISE_DENSITY_RAD_S_SQRT_HZ).value
         accel_nd = p("accel_noise_density_m_s2_sqrt_hz", ACCEL_NOISE_DENSITY_M_S2_SQRT_HZ).value
-        orientation_var = p("orientation_variance_rad2", -1.0).value
+        self.publish_orientation = p("publish_orientation", False).value
+        orientation_var = p("orientation_variance_rad2", 3e-4).value
         latency_s = p("latency_s", 0.0).value
         if source not in ("delta", "rate"):
             raise ValueError("parameter source must be 'delta' or 'rate'")
@@ -63,11 +65,10 @@ class ImuDriverNode(Node):
         accel_var = accel_nd**2 * rate_hz
         self._gyro_cov = [gyro_var, 0.0, 0.0, 0.0, gyro_var, 0.0, 0.0, 0.0, gyro_var]
         self._accel_cov = [accel_var, 0.0, 0.0, 0.0, accel_var, 0.0, 0.0, 0.0, accel_var]
-        # orientation is never filled in; -1 marks it unavailable (REP-145)
-        self._orientation_cov = [-1.0] + [0.0] * 8
-        if orientation_var > 0:
-            self._orientation_cov = [orientation_var, 0.0, 0.0, 0.0, orientation_var, 0.0,
-                                     0.0, 0.0, orientation_var]
+        # without the device's orientation, -1 marks it unavailable (REP-145)
+        self._orientation_unavailable = [-1.0] + [0.0] * 8
+        self._orientation_cov = [orientation_var, 0.0, 0.0, 0.0, orientation_var, 0.0, 0.0, 0.0,
+                                 orientation_var]
         qos = QoSProfile(depth=400, reliability=ReliabilityPolicy.RELIABLE)
         self.pub = self.create_publisher(Imu, "/imu/data", qos)
         self.diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
@@ -75,7 +76,7 @@ class ImuDriverNode(Node):
         self.driver = MtiDriver(
             DriverConfig(port=port, baudrate=baudrate, rate_hz=rate_hz, source=source,
                          number_format=number_format, latency_s=latency_s,
-                         calibration=calibration),
+                         calibration=calibration, orientation=self.publish_orientation),
             self._on_measurement)
         self.create_timer(1.0, self._publish_diagnostics)
         self.driver.start()
@@ -92,7 +93,13 @@ class ImuDriverNode(Node):
         av, la = msg.angular_velocity, msg.linear_acceleration
         av.x, av.y, av.z = float(g[0]), float(g[1]), float(g[2])
         la.x, la.y, la.z = float(a[0]), float(a[1]), float(a[2])
-        msg.orientation_covariance = self._orientation_cov
+        q = m.orientation_wxyz
+        if self.publish_orientation and q is not None:
+            o = msg.orientation
+            o.w, o.x, o.y, o.z = float(q[0]), float(q[1]), float(q[2]), float(q[3])
+            msg.orientation_covariance = self._orientation_cov
+        else:
+            msg.orientation_covariance = self._orientation_unavailable
         msg.angular_velocity_covariance = self._gyro_cov
         msg.linear_acceleration_covariance = self._accel_cov
         self.pub.publish(msg)

@@ -134,3 +134,29 @@ def test_a_failing_consumer_does_not_kill_the_reader(start_emulator) -> None:
     assert len(got) >= 400
     assert driver.stats.internal_errors == 1 and driver.stats.sessions >= 2
     assert "consumer bug" in driver.stats.last_error
+
+
+def test_device_orientation_when_requested(start_emulator, tmp_path: Path) -> None:
+    """A constant yaw rate: the emulator's quaternion turns about z, and the driver passes it."""
+    n = 4000
+    rows = np.zeros((n, 7))
+    rows[:, 0] = np.arange(n) / 400.0
+    rows[:, 3] = 0.5  # rad/s about z
+    rows[:, 6] = 9.80665
+    csv = tmp_path / "imu_motion.csv"
+    header = "t_s,gyro_x_rad_s,gyro_y_rad_s,gyro_z_rad_s,accel_x_m_s2,accel_y_m_s2,accel_z_m_s2"
+    np.savetxt(csv, rows, delimiter=",", header=header, comments="", fmt="%.9g")
+    emu = start_emulator("--motion", str(csv))
+    got: list[ImuMeasurement] = []
+    driver = MtiDriver(DriverConfig(port=emu.port, orientation=True), got.append)
+    driver.start()
+    deadline = time.monotonic() + 30
+    while len(got) < 200 and time.monotonic() < deadline:
+        time.sleep(0.05)
+    driver.stop()
+    quats = np.array([m.orientation_wxyz for m in got])
+    assert np.allclose(np.linalg.norm(quats, axis=1), 1.0, atol=1e-6)
+    assert np.allclose(quats[:, 1:3], 0.0, atol=1e-6)
+    yaw = 2 * np.arctan2(quats[:, 3], quats[:, 0])
+    steps = np.angle(np.exp(1j * np.diff(yaw)))
+    assert np.allclose(steps, 0.5 / 400, atol=1e-5)  # 0.5 rad/s at 400 Hz

@@ -9,6 +9,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+import pytest
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.qos import QoSProfile, ReliabilityPolicy
@@ -17,7 +18,9 @@ from sensor_msgs.msg import Imu
 WANT = 400
 
 
-def test_node_publishes_calibrated_imu_and_diagnostics(start_emulator, tmp_path: Path) -> None:
+@pytest.mark.parametrize("orientation", [False, True])
+def test_node_publishes_calibrated_imu_and_diagnostics(start_emulator, tmp_path: Path,
+                                                       orientation: bool) -> None:
     emu = start_emulator("--rate", "400")
     calib = tmp_path / "calib.yaml"
     calib.write_text("bias_m_s2: [0.0, 0.0, 0.19335]\n"
@@ -27,7 +30,8 @@ def test_node_publishes_calibrated_imu_and_diagnostics(start_emulator, tmp_path:
     command = [entry] if entry else [sys.executable, "-m", "imu_driver.node"]
     node = subprocess.Popen(
         [*command, "--ros-args", "-p", f"port:={emu.port}",
-         "-p", f"calibration_file:={calib}", "-p", "frame_id:=imu_link"],
+         "-p", f"calibration_file:={calib}", "-p", "frame_id:=imu_link",
+         "-p", f"publish_orientation:={str(orientation).lower()}"],
         stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     imus: list[Imu] = []
     diags: list[DiagnosticArray] = []
@@ -49,7 +53,11 @@ def test_node_publishes_calibrated_imu_and_diagnostics(start_emulator, tmp_path:
     assert len(imus) >= WANT
     m = imus[-1]
     assert m.header.frame_id == "imu_link"
-    assert m.orientation_covariance[0] == -1.0
+    if orientation:  # the device's quaternion: level and still
+        assert m.orientation_covariance[0] > 0
+        assert abs(m.orientation.w - 1.0) < 1e-6
+    else:
+        assert m.orientation_covariance[0] == -1.0
     # static level IMU: a = M (raw - b) with raw z = 9.80665
     assert abs(m.linear_acceleration.z - 2 * (9.80665 - 0.19335)) < 1e-4
     assert abs(m.linear_acceleration.x) < 1e-6 and abs(m.angular_velocity.z) < 1e-6
