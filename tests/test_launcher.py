@@ -9,6 +9,7 @@ import sys
 import time
 from pathlib import Path
 
+import pytest
 import yaml
 
 # A node stand-in: prints its discovery range, then behaves as told by its first argument.
@@ -50,13 +51,31 @@ def profiles_file(tmp_path: Path, nodes: list[tuple[str, str, str]]) -> Path:
     return path
 
 
+_STARTED: list[subprocess.Popen] = []
+
+
+@pytest.fixture(autouse=True)
+def no_leftover_processes():
+    """A failing test must not leave a launcher running (its nodes die with it: PDEATHSIG)."""
+    yield
+    while _STARTED:
+        proc = _STARTED.pop()
+        if proc.poll() is None:
+            proc.kill()
+            proc.communicate(timeout=10)
+
+
+def launcher(args: list[str], env: dict[str, str]) -> subprocess.Popen:
+    proc = subprocess.Popen([sys.executable, "-m", "rtsins_fusion.launcher", *args],
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env)
+    _STARTED.append(proc)
+    return proc
+
+
 def start(path: Path, *extra: str) -> subprocess.Popen:
     env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="SUBNET")  # the profile must win
-    return subprocess.Popen(
-        [sys.executable, "-m", "rtsins_fusion.launcher", "test", "--profiles", str(path),
-         "--sigint-timeout", "2", "--sigterm-timeout", "1", *extra],
-        stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env,
-    )
+    return launcher(["test", "--profiles", str(path), "--sigint-timeout", "2",
+                     "--sigterm-timeout", "1", *extra], env)
 
 
 def wait_for_lines(proc: subprocess.Popen, needles: list[str], timeout_s: float = 30) -> list[str]:
@@ -146,11 +165,8 @@ def test_ctrl_c_stops_the_real_replay_graph_cleanly(tmp_path: Path) -> None:
     bag, recorded = tmp_path / "input", tmp_path / "recorded"
     write_simulated_bag(bag, duration_s=30.0)
     env = dict(os.environ, ROS_DOMAIN_ID=str(random.randint(120, 230)))
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "rtsins_fusion.launcher", "replay", f"bag:={bag}",
-         "record:=true", f"record_path:={recorded}", "subscribers:=2"],
-        stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env,
-    )
+    proc = launcher(["replay", f"bag:={bag}", "record:=true", f"record_path:={recorded}",
+                     "subscribers:=2"], env)
     lines = wait_for_lines(proc, ["phase waiting -> leveling"], timeout_s=90)
     proc.send_signal(signal.SIGINT)
     out, _ = proc.communicate(timeout=60)

@@ -39,12 +39,28 @@ def bag(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return path
 
 
+_STARTED: list[subprocess.Popen] = []
+
+
+@pytest.fixture(autouse=True)
+def no_leftover_processes():
+    """A failing test must not leave a paused replay or a recorder running."""
+    yield
+    while _STARTED:
+        proc = _STARTED.pop()
+        if proc.poll() is None:
+            proc.kill()
+            proc.communicate(timeout=10)
+
+
 def node(module: str, env: dict[str, str], *params: str) -> subprocess.Popen:
     args = [sys.executable, "-m", f"rtsins_fusion.nodes.{module}", "--ros-args"]
     for p in params:
         args += ["-p", p]
-    return subprocess.Popen(args, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+    proc = subprocess.Popen(args, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
                             text=True)
+    _STARTED.append(proc)
+    return proc
 
 
 def stop(proc: subprocess.Popen) -> str:

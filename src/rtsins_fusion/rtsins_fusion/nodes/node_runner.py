@@ -3,13 +3,16 @@
 from __future__ import annotations
 
 import importlib
+import signal
 import sys
+import threading
 from collections.abc import Callable
 from typing import Any
 
 import rclpy
 from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
+from rclpy.signals import SignalHandlerOptions
 
 
 def message_class(type_name: str) -> Any:
@@ -47,6 +50,8 @@ def make_executor() -> Executor:
 def run_node(make_node: Callable[[], Node], args: list[str] | None = None) -> int:
     """Create a node, spin it, and on Ctrl-C/SIGTERM call its ``close()`` (if any), then exit.
 
+    ``close()`` runs while the context is still valid, so it may still log and publish.
+
     Parameters
     ----------
     make_node : callable
@@ -59,7 +64,14 @@ def run_node(make_node: Callable[[], Node], args: list[str] | None = None) -> in
     int
         0 after a requested stop, 1 when the node could not be created.
     """
-    rclpy.init(args=sys.argv if args is None else args)
+    # Our own handlers instead of rclpy's: rclpy shuts the context down from its own thread,
+    # racing the executor (RuntimeError from the events executor, crashes on publish); here a
+    # signal only sets a flag, and the main thread stops in order with the context still valid.
+    rclpy.init(args=sys.argv if args is None else args,
+               signal_handler_options=SignalHandlerOptions.NO)
+    stop = threading.Event()
+    previous = {s: signal.signal(s, lambda *_: stop.set())
+                for s in (signal.SIGINT, signal.SIGTERM)}
     node: Node | None = None
     executor: Executor | None = None
     code = 0
@@ -72,14 +84,8 @@ def run_node(make_node: Callable[[], Node], args: list[str] | None = None) -> in
         if node is not None:
             executor = make_executor()
             executor.add_node(node)
-            # spin_once in a loop: the events executor's spin() does not return on a shut-down
-            # context (Ctrl-C, SIGTERM), and may raise RuntimeError while it shuts down
-            while node.context.ok():
-                try:
-                    executor.spin_once(timeout_sec=0.1)
-                except RuntimeError:
-                    if node.context.ok():
-                        raise
+            while not stop.is_set() and node.context.ok():
+                executor.spin_once(timeout_sec=0.1)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
@@ -94,4 +100,6 @@ def run_node(make_node: Callable[[], Node], args: list[str] | None = None) -> in
                 close()
             node.destroy_node()
         rclpy.try_shutdown()
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
     return code

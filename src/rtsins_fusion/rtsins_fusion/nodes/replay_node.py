@@ -37,6 +37,7 @@ exit_at_end : bool
 
 from __future__ import annotations
 
+import signal
 import sys
 import threading
 import time
@@ -50,6 +51,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.publisher import Publisher
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.signals import SignalHandlerOptions
 from rosbags.rosbag2 import Reader
 from rosgraph_msgs.msg import Clock
 from std_srvs.srv import SetBool
@@ -270,22 +272,26 @@ class ReplayNode(Node):
 
 def main(args: list[str] | None = None) -> int:
     """Entry point of the ``replay`` console script."""
-    rclpy.init(args=sys.argv if args is None else args)
+    # own signal handlers (see node_runner.run_node): rclpy's would shut the context down from
+    # another thread while this one publishes
+    rclpy.init(args=sys.argv if args is None else args,
+               signal_handler_options=SignalHandlerOptions.NO)
     try:
         node = ReplayNode()
     except ValueError as exc:
         print(f"replay: error: {exc}", file=sys.stderr, flush=True)
         rclpy.try_shutdown()
         return 1
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: node.stop())
     executor = SingleThreadedExecutor()
     executor.add_node(node)
 
     def spin() -> None:
         try:
             executor.spin()
-        except (ExternalShutdownException, KeyboardInterrupt):
-            pass
-        node.stop()  # Ctrl-C/SIGTERM shut the context down: stop playing too
+        except ExternalShutdownException:
+            node.stop()
 
     spinner = threading.Thread(target=spin, daemon=True)
     spinner.start()
