@@ -1,22 +1,208 @@
-"""The smart pole demo (the main job of `make demo`).
+"""The smart pole demo (`make demo`): the paper's scenario through the whole live chain.
 
-Until the live graph lands this runs the smallest honest demo there is: a real ROS 2 Jazzy
-round trip of RTS observations between two processes over Fast DDS, and prints what arrived.
+1. The demo's trajectory (``rtsins_fusion.demo_scenario``: the paper's 30 s scenario after a
+   static lead-in, then points on other marks and a walked path) becomes the emulators' motion
+   files, with the paper's IMU noise; the TS16 emulator adds the paper's RTS noise.
+2. ``ts16-emulator`` and ``mti-emulator`` start on pseudo-terminals with a common ``--t0``
+   a few seconds ahead; ``smartpole-launch local`` starts the drivers on their ptys, the
+   fusion, the button (sim backend), the measurement node and the recorder.
+3. This process presses the button at the planned times (``/button_node/sim_line``): short
+   presses for static points, two long presses for a path.
+4. At the end the graph is stopped as Ctrl-C would, and the report compares the measurement
+   log and the bag with the truth (``rtsins_fusion.demo_report``); a PNG of the trajectory is
+   written next to them in ``reports/demo/<UTC time>/``.
+
+Exit code 0 only if every step worked, every planned point and the path were measured, the
+graph shut down cleanly and the static 2D RMSE is within 2.0 mm + 0.2 mm/gon of tilt.
 """
 
 from __future__ import annotations
 
-import subprocess
-import sys
+import argparse
+import datetime as dt
+import os
+import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
+#: host time of trajectory time 0, this long after the emulators are asked to start: the
+#: graph starts meanwhile; the plan's static lead-in covers a slow start on a busy machine
+T0_AHEAD_S = 5.0
+#: how long the graph may take until the button node listens and the fusion reports
+GRAPH_UP_TIMEOUT_S = 60.0
 
 
-def main() -> int:
-    cmd = [sys.executable, "-m", "pytest", "-q", str(ROOT / "tests" / "test_dds_delivery.py")]
-    print("demo: RTS observations across processes over real DDS:", " ".join(cmd), flush=True)
-    return subprocess.call(cmd, cwd=ROOT)
+def log(text: str) -> None:
+    """Print a step of the demo with the time."""
+    print(f"[demo {dt.datetime.now(dt.UTC):%H:%M:%S}] {text}", flush=True)
+
+
+def parse_args(argv: list[str] | None) -> argparse.Namespace:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--out", type=Path, default=None,
+                        help="run directory (default reports/demo/<UTC time>)")
+    parser.add_argument("--short", action="store_true",
+                        help="the short plan of the live-chain test (one point, no path)")
+    return parser.parse_args(argv)
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = parse_args(argv)
+    from rtsins_fusion.demo_chain import choose_domain
+
+    # the domain must be in the environment before rclpy starts (and for the children)
+    env = choose_domain()
+    os.environ.update(env)
+    from rtsins_fusion import demo_report, demo_scenario
+
+    started = time.monotonic()
+    stamp = dt.datetime.now(dt.UTC).strftime("%Y%m%dT%H%M%SZ")
+    run_dir = (args.out or ROOT / "reports" / "demo" / stamp).resolve()
+    run_dir.mkdir(parents=True, exist_ok=True)
+    plan = demo_scenario.short_plan() if args.short else demo_scenario.demo_plan()
+    log(f"run directory {run_dir} (ROS_DOMAIN_ID {env['ROS_DOMAIN_ID']}, localhost discovery)")
+    inputs = demo_scenario.write_emulator_inputs(plan, run_dir / "inputs")
+    n_points = sum(p.kind == demo_scenario.POINT for p in plan.presses)
+    with_path = any(p.kind == demo_scenario.PATH_START for p in plan.presses)
+    log(f"trajectory: {plan.duration_s:.0f} s (paper's scenario after {plan.lead_s:.0f} s "
+        f"static, then {n_points - 1} more points{' and a path' if with_path else ''}); "
+        f"emulator inputs in {inputs['rts_motion'].parent}")
+
+    failures: list[str] = []
+    outcome = run_chain(plan, run_dir, inputs, env, failures)
+    paths = {"bag": run_dir / "bag", "measurement log": run_dir / "measurements",
+             "node logs": run_dir / "logs", "launcher log": run_dir / "launch.log"}
+    ev = demo_report.Evaluation()
+    if outcome is not None:
+        rows = demo_report.read_points(run_dir / "measurements")
+        ev = demo_report.evaluate_points(plan, outcome["t0"], rows, ev)
+        logged_ids = {int(r["id"]) for r in rows}
+        published_ids = {int(p.id) for p in outcome["points"]}
+        if published_ids - logged_ids:
+            failures.append(f"points published but not in the log: {published_ids - logged_ids}")
+        if logged_ids - published_ids:
+            missing = sorted(logged_ids - published_ids)
+            failures.append(f"points logged but never received: {missing}")
+        if (run_dir / "bag").exists():
+            try:
+                ev = demo_report.evaluate_bag(plan, outcome["t0"], run_dir / "bag", ev)
+            except Exception as exc:  # a broken bag is a failure of the chain, not of the demo
+                failures.append(f"cannot read the bag: {exc!r}")
+        else:
+            failures.append("no bag was recorded")
+        if ev.missing_points:
+            failures.append(f"no static point for {', '.join(ev.missing_points)}")
+        if with_path and ev.path_t_s.size < 10:
+            failures.append(f"path has {ev.path_t_s.size} points (expected at least 10)")
+        if ev.static and not ev.static_ok:
+            failures.append(
+                f"static 2D RMSE {ev.static_rmse_2d_m * 1e3:.2f} mm exceeds the tolerance "
+                f"{ev.static_tolerance_m * 1e3:.2f} mm")
+        try:
+            paths["trajectory PNG"] = demo_report.plot(ev, plan, run_dir / "trajectory.png")
+        except Exception as exc:
+            failures.append(f"cannot write the PNG: {exc!r}")
+    text = demo_report.report_text(ev, paths)
+    text += f"\nrun time {time.monotonic() - started:.0f} s"
+    if failures:
+        text += "\nFAILED:\n" + "\n".join(f"  - {f}" for f in failures)
+    else:
+        text += "\nDEMO OK"
+    print(text, flush=True)
+    (run_dir / "report.txt").write_text(text + "\n")
+    return 1 if failures else 0
+
+
+def run_chain(plan, run_dir: Path, inputs: dict[str, Path], env: dict[str, str],
+              failures: list[str]) -> dict | None:
+    """Run emulators, graph and the button presses; return t0 and what the client collected.
+
+    Failures are appended to ``failures``; None when the chain did not get far enough to be
+    evaluated.
+    """
+    import rclpy
+
+    from rtsins_fusion.demo_chain import ChainClient, start_emulators, start_graph, stop_chain
+    from rtsins_fusion.demo_scenario import PATH_START, PATH_STOP, POINT
+
+    t0 = time.time() + T0_AHEAD_S
+    try:
+        emus = start_emulators(run_dir, inputs["rts_motion"], inputs["imu_motion"], t0, env)
+    except (RuntimeError, OSError) as exc:
+        failures.append(f"emulators: {exc}")
+        return None
+    log(f"emulators up: TS16 on {emus.rts_port}, MTi on {emus.imu_port}, t0 {t0:.3f} "
+        f"(in {t0 - time.time():.1f} s)")
+    graph = start_graph(run_dir, emus, env)
+    log(f"graph starting: smartpole-launch local (output in {graph.output})")
+    rclpy.init()
+    client = ChainClient()
+    snapshot: dict = {}
+    try:
+        if not client.wait_for(lambda: client.button_connected() and client.status_count > 0,
+                               GRAPH_UP_TIMEOUT_S) or not graph.alive():
+            failures.append("the graph did not come up (no button node or no /fusion/status); "
+                            f"see {graph.output}")
+            return None
+        log(f"graph up at trajectory time {time.time() - t0:+.1f} s")
+        watcher = PhaseWatcher(client, t0)
+        names = {POINT: "short press (static point)", PATH_START: "long press (start path)",
+                 PATH_STOP: "long press (stop path)"}
+        for press in sorted(plan.presses, key=lambda p: p.t_s):
+            watcher.wait_until(t0 + press.t_s - 0.05, graph, emus)
+            if not (graph.alive() and emus.ts16.alive() and emus.mti.alive()):
+                break
+            client.press(t0 + press.t_s, press.hold_s)
+            log(f"t={press.t_s:5.1f} s  {names[press.kind]}: {press.label}")
+        watcher.wait_until(t0 + plan.duration_s + 1.0, graph, emus)
+        # the last point is measured within a few seconds of its press
+        n_points = sum(p.kind == POINT for p in plan.presses)
+        client.wait_for(lambda: sum(p.mode == 0 for p in client.points) >= n_points, 10.0)
+        snapshot = client.snapshot()
+        for child in (graph, emus.ts16, emus.mti):
+            if not child.alive():
+                failures.append(f"{child.name} ended early with code {child.process.returncode};"
+                                f" see {child.output}")
+    finally:
+        client.close()
+        rclpy.shutdown()
+        # the sources first: with no data in flight the nodes stop without a message arriving
+        # during their shutdown (the measurement node can die of that, see stop_chain)
+        code = stop_chain(graph, emus, failures)
+        log(f"emulators stopped, graph stopped (launcher code {code})")
+    status = snapshot.get("status")
+    if status is None or not snapshot.get("first_ready_unix_s"):
+        failures.append("the fusion never became ready")
+    return {"t0": t0, "points": snapshot.get("points", []), "path": snapshot.get("path")}
+
+
+class PhaseWatcher:
+    """Wait for a host time while telling the fusion's phase changes and watching the chain."""
+
+    def __init__(self, client, t0: float) -> None:
+        self.client = client
+        self.t0 = t0
+        self.told = 0
+        self.points_told = 0
+
+    def wait_until(self, t_unix_s: float, graph, emus) -> None:
+        """Sleep until ``t_unix_s`` or until a process of the chain ends."""
+        from rtsins_fusion.demo_chain import sleep_until
+
+        while time.time() < t_unix_s:
+            snap = self.client.snapshot()
+            for t, phase in snap["phases"][self.told:]:
+                log(f"t={t - self.t0:5.1f} s  fusion phase: {phase}")
+            self.told = len(snap["phases"])
+            for p in snap["points"][self.points_told:]:
+                kind = "static" if p.mode == 0 else "path"
+                if kind == "static" or p.id % 10 == 0:
+                    log(f"t={time.time() - self.t0:5.1f} s  {kind} point {p.id} measured "
+                        f"({p.position.x:.4f}, {p.position.y:.4f}, {p.position.z:.4f}) m")
+            self.points_told = len(snap["points"])
+            if not (graph.alive() and emus.ts16.alive() and emus.mti.alive()):
+                return
+            sleep_until(min(t_unix_s, time.time() + 0.25))
 
 
 if __name__ == "__main__":
