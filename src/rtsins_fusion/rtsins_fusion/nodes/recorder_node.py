@@ -69,6 +69,8 @@ class RecorderNode(Node):
         self._types: dict[str, object] = {}
         self._reliable: dict[str, bool] = {}
         self._closed = False
+        self._use_sim_time = bool(self.get_parameter("use_sim_time").value)
+        self._before_clock: list[tuple[str, object, bytes]] = []
         # steady clock: discovery must go on whether or not a /clock is running
         self.create_timer(DISCOVERY_PERIOD_S, self._discover,
                           clock=Clock(clock_type=ClockType.STEADY_TIME))
@@ -129,8 +131,19 @@ class RecorderNode(Node):
     def _write(self, topic: str, conn: object, raw: bytes) -> None:
         if self._closed:
             return
+        t_ns = self.get_clock().now().nanoseconds
+        if t_ns == 0 and self._use_sim_time:
+            # sim time before the first /clock: keep the message until the clock starts, so
+            # log times stay in the recording's timebase and in order
+            self._before_clock.append((topic, conn, raw))
+            return
+        while self._before_clock:
+            self._write_at(*self._before_clock.pop(0), t_ns)
+        self._write_at(topic, conn, raw, t_ns)
+
+    def _write_at(self, topic: str, conn: object, raw: bytes, t_ns: int) -> None:
         try:
-            self.writer.write(conn, self.get_clock().now().nanoseconds, raw)
+            self.writer.write(conn, t_ns, raw)
             self.counts[topic] += 1
         except Exception as exc:  # disk full or similar: count and report, keep recording
             self.write_errors += 1
@@ -143,6 +156,9 @@ class RecorderNode(Node):
         if self._closed:
             return
         self._closed = True
+        if self._before_clock:
+            print(f"recorder: {len(self._before_clock)} messages arrived before any /clock and "
+                  "were not recorded", flush=True)
         self.writer.close()
         summary = ", ".join(f"{t}: {n}" for t, n in self.counts.items())
         # print, not the logger: rclpy's logging may be shut down already on Ctrl-C
