@@ -254,7 +254,9 @@ class FusionNode(Node):
         return status
 
     def close(self) -> None:
-        """Log a summary at the end."""
+        """Publish the final diagnostics and log a summary at the end."""
+        if self.context.ok():
+            self._publish_diagnostics()  # the final counts, for recorders and monitors
         rejected = self.session.rejected()
         print(f"fusion_node: stopped after {self.session.received['imu']} IMU samples, "
               f"{self.session.received['rts']} RTS observations, {self.published} outputs; "
