@@ -18,12 +18,15 @@
 - ``agreement``: largest differences between the two filters' positions, tips and attitudes
   at the update epochs, and whether they took the same test decisions: the comparison is only
   honest if both compute the same thing.
+- ``per_call_cpu_us``: CPU microseconds of one prediction and of one tested update, for both
+  filters (a predictions-only run of the same loop is subtracted from the full one).
 - ``pipeline_imu_samples_per_s``: for information, the whole
   :class:`~rtsins_fusion.core.pipeline.FusionPipeline` (reorder buffer, alignment, outputs at
   the configured rate) over the same sequence.
 
 The timing runs in a child process with ``OPENBLAS_NUM_THREADS=1`` (and OMP/MKL) so one core
-is used; figures are medians of ``repeats`` runs. CPU-time figures (``*_cpu``) are given next
+is used; figures are medians of ``repeats`` runs (``*_best``: the fastest run, what the code
+does when the machine leaves it alone). CPU-time figures (``*_cpu``) are given next
 to the wall-time ones because the machine is shared: the wall time includes waiting for a
 core when other work runs.
 """
@@ -46,7 +49,7 @@ SEED = 20_240_601
 IMU_RATE_HZ = 400.0
 RTS_RATE_HZ = 20.0
 DURATION_S = 30.0
-REPEATS = 5
+REPEATS = 7
 #: both filters must agree this well (m, rad) for the comparison to count
 AGREEMENT_TOL = 1e-6
 SINGLE_THREAD_ENV = {
@@ -147,7 +150,7 @@ def _new_trace(m: int) -> Trace:
 
 
 # ---------------------------------------------------------------------- ours
-def run_core(data: BenchData, trace: bool = False) -> Trace | None:
+def run_core(data: BenchData, trace: bool = False, updates: bool = True) -> Trace | None:
     """The core filter over the sequence: predict per sample, tested update per RTS epoch.
 
     Parameters
@@ -156,6 +159,8 @@ def run_core(data: BenchData, trace: bool = False) -> Trace | None:
         The sequence.
     trace
         Record the state at each epoch (off while timing).
+    updates
+        False: predictions only (still cut at the RTS stamps), to split the time.
 
     Returns
     -------
@@ -177,6 +182,9 @@ def run_core(data: BenchData, trace: bool = False) -> Trace | None:
         while j < m and rts_t[j] <= tk:
             if rts_t[j] > ekf.t_s:
                 ekf.predict(g, a, rts_t[j] - ekf.t_s)
+            if not updates:
+                j += 1
+                continue
             res, _, _ = rts_update(ekf, rts_p[j], rts_s[j], True, cfg, testing)
             if out is not None:
                 out.r[j], out.C[j] = ekf.r[0], ekf.C[0]
@@ -293,7 +301,7 @@ class FilterPyErrorStateEKF:
         return float(lom[0]), remove[0] | epoch_rej[0]
 
 
-def run_filterpy(data: BenchData, trace: bool = False) -> Trace | None:
+def run_filterpy(data: BenchData, trace: bool = False, updates: bool = True) -> Trace | None:
     """:class:`FilterPyErrorStateEKF` over the sequence, the same loop as :func:`run_core`."""
     f = FilterPyErrorStateEKF(data)
     out = _new_trace(len(data.rts_p)) if trace else None
@@ -307,6 +315,9 @@ def run_filterpy(data: BenchData, trace: bool = False) -> Trace | None:
         while j < m and rts_t[j] <= tk:
             if rts_t[j] > f.t_s:
                 f.predict(g, a, rts_t[j] - f.t_s)
+            if not updates:
+                j += 1
+                continue
             lom, removed = f.update(rts_p[j], rts_s[j])
             if out is not None:
                 out.r[j], out.C[j] = f.r, f.C
@@ -358,10 +369,19 @@ def agreement(a: Trace, b: Trace) -> dict[str, Any]:
     return out
 
 
-def _timed(fn, data: BenchData) -> tuple[float, float]:
+def _timed(fn, data: BenchData, **kwargs: Any) -> tuple[float, float]:
     c0, w0 = time.process_time(), time.perf_counter()
-    fn(data)
+    fn(data, **kwargs)
     return time.perf_counter() - w0, time.process_time() - c0
+
+
+def _split(total: list[tuple[float, float]], predict_only: list[tuple[float, float]],
+           n_predict: int, n_update: int) -> dict[str, float]:
+    """Per-call CPU microseconds of predict and of a tested update (medians)."""
+    med = statistics.median
+    t_all, t_pred = med(c for _, c in total), med(c for _, c in predict_only)
+    return {"predict_us": t_pred / n_predict * 1e6,
+            "update_us": (t_all - t_pred) / n_update * 1e6}
 
 
 def measure(repeats: int = REPEATS, duration_s: float = DURATION_S) -> dict[str, Any]:
@@ -381,13 +401,17 @@ def measure(repeats: int = REPEATS, duration_s: float = DURATION_S) -> dict[str,
     data = make_data(duration_s=duration_s)
     n = data.t_imu.size - 1
     agree = agreement(run_core(data, trace=True), run_filterpy(data, trace=True))
-    ours, theirs, pipe = [], [], []
+    ours, theirs, pipe, ours_p, theirs_p = [], [], [], [], []
     for _ in range(repeats):
         ours.append(_timed(run_core, data))
         theirs.append(_timed(run_filterpy, data))
+        ours_p.append(_timed(run_core, data, updates=False))
+        theirs_p.append(_timed(run_filterpy, data, updates=False))
     for _ in range(max(1, repeats // 2)):
         pipe.append(_timed(run_pipeline, data))
     med = statistics.median
+    m = len(data.rts_p)
+    n_predict = n + int(np.sum(np.isin(data.rts_t, data.t_imu, invert=True)))
     ow, oc = med(w for w, _ in ours), med(c for _, c in ours)
     tw, tc = med(w for w, _ in theirs), med(c for _, c in theirs)
     return {
@@ -397,12 +421,17 @@ def measure(repeats: int = REPEATS, duration_s: float = DURATION_S) -> dict[str,
         "imu_samples_per_s_cpu": n / oc,
         "filterpy_imu_samples_per_s_cpu": n / tc,
         "ratio_vs_filterpy_cpu": med(t[1] / o[1] for o, t in zip(ours, theirs, strict=True)),
+        "imu_samples_per_s_best": n / min(w for w, _ in ours),
+        "filterpy_imu_samples_per_s_best": n / min(w for w, _ in theirs),
         "pipeline_imu_samples_per_s": n / med(w for w, _ in pipe),
+        "per_call_cpu_us": {"ours": _split(ours, ours_p, n_predict, m),
+                            "filterpy": _split(theirs, theirs_p, n_predict, m)},
         "repeats": repeats,
         "per_run_s": {"ours_wall": [w for w, _ in ours], "filterpy_wall": [w for w, _ in theirs],
                       "pipeline_wall": [w for w, _ in pipe]},
         "imu_samples": n,
-        "rts_epochs": len(data.rts_p),
+        "rts_epochs": m,
+        "predict_calls": n_predict,
         "imu_rate_hz": IMU_RATE_HZ,
         "rts_rate_hz": RTS_RATE_HZ,
         "duration_s": duration_s,
@@ -425,10 +454,29 @@ def run(repeats: int = REPEATS) -> dict[str, Any]:
     return json.loads(proc.stdout.strip().splitlines()[-1])
 
 
+def profile(target: str = "core", top: int = 30) -> None:
+    """Print a cProfile (by own time, then cumulative) of one run of the core loop/pipeline."""
+    import cProfile
+    import pstats
+
+    data = make_data()
+    fn = run_pipeline if target == "pipeline" else run_core
+    fn(data)
+    prof = cProfile.Profile()
+    prof.enable()
+    fn(data)
+    prof.disable()
+    stats = pstats.Stats(prof)
+    stats.sort_stats("tottime").print_stats(top)
+    stats.sort_stats("cumtime").print_stats(top)
+
+
 def main(argv: list[str] | None = None) -> int:
-    """``--measure N``: time here and print one JSON line; otherwise run() and print."""
+    """``--measure N``: time here, print one JSON line; ``--profile``; otherwise run()."""
     args = sys.argv[1:] if argv is None else argv
-    if args[:1] == ["--measure"]:
+    if args[:1] == ["--profile"]:
+        profile(args[1] if len(args) > 1 else "core")
+    elif args[:1] == ["--measure"]:
         print(json.dumps(measure(int(args[1]) if len(args) > 1 else REPEATS)))
     else:
         print(json.dumps(run(), indent=2))
