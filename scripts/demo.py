@@ -154,10 +154,14 @@ def run_chain(plan, run_dir: Path, inputs: dict[str, Path], env: dict[str, str],
                 break
             client.press(t0 + press.t_s, press.hold_s)
             log(f"t={press.t_s:5.1f} s  {names[press.kind]}: {press.label}")
-        watcher.wait_until(t0 + plan.duration_s + 1.0, graph, emus)
-        # the last point is measured within a few seconds of its press
+        # the last point takes a few seconds after its press; stop before the motion ends
         n_points = sum(p.kind == POINT for p in plan.presses)
-        client.wait_for(lambda: sum(p.mode == 0 for p in client.points) >= n_points, 10.0)
+        end = t0 + plan.duration_s - 0.5
+        while time.time() < end and graph.alive():
+            watcher.wait_until(min(end, time.time() + 0.5), graph, emus)
+            if sum(p.mode == 0 for p in client.snapshot()["points"]) >= n_points:
+                watcher.wait_until(time.time() + 0.5, graph, emus)  # the path's last publish
+                break
         snapshot = client.snapshot()
         for child in (graph, emus.ts16, emus.mti):
             if not child.alive():

@@ -24,7 +24,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO, Any
 
+from rtsins_fusion.graph_profile import resolve_file
+
 EMULATOR_START_TIMEOUT_S = 30.0
+DEMO_PROFILES = "pkg://rtsins_fusion/config/demo_graph.yaml"
 
 
 def choose_domain(env: dict[str, str] | None = None) -> dict[str, str]:
@@ -129,6 +132,7 @@ def start_emulators(run_dir: Path, rts_motion: Path, imu_motion: Path, t0_unix_s
         mti = spawn("mti-emulator", [
             sys.executable, "-m", "imu_driver.emulator", "--motion", str(imu_motion),
             "--t0", f"{t0_unix_s:.6f}", "--link", str(run_dir / "ttyMTI"),
+            "--truth-log", str(run_dir / "mti_truth.csv"),
         ], run_dir / "mti-emulator.out", env)
     except OSError:
         ts16.stop()
@@ -150,20 +154,21 @@ def start_emulators(run_dir: Path, rts_motion: Path, imu_motion: Path, t0_unix_s
     return emus
 
 
-def start_graph(run_dir: Path, emus: Emulators, env: dict[str, str], record: bool = True,
+def start_graph(run_dir: Path, emus: Emulators, env: dict[str, str],
                 extra: tuple[str, ...] = ()) -> Child:
-    """``smartpole-launch local`` on the emulators' ports, logs, bag and measurements in run_dir.
+    """``smartpole-launch demo`` on the emulators' ports; logs, bag and measurements in run_dir.
 
+    The ``demo`` profile (``config/demo_graph.yaml``) is graph.yaml's ``local`` with the
+    recorder and measurement on and the emulator's calibrated RTS request-to-epoch time.
     Returns the launcher's child; its output (every node's, prefixed) is ``run_dir/launch.log``
     and each node's own is in ``run_dir/logs/<node>.log``.
     """
     args = [f"rts_port:={emus.rts_port}", f"imu_port:={emus.imu_port}",
-            f"measurement_dir:={run_dir / 'measurements'}"]
-    if record:
-        args += ["record:=true", f"bag_path:={run_dir / 'bag'}"]
+            f"measurement_dir:={run_dir / 'measurements'}", f"bag_path:={run_dir / 'bag'}"]
     return spawn("smartpole-launch", [
-        sys.executable, "-m", "rtsins_fusion.launcher", "local", *args, *extra,
-        "--log-dir", str(run_dir / "logs"), "--sigint-timeout", "15",
+        sys.executable, "-m", "rtsins_fusion.launcher", "demo",
+        "--profiles", str(resolve_file(DEMO_PROFILES)),
+        *args, *extra, "--log-dir", str(run_dir / "logs"), "--sigint-timeout", "15",
     ], run_dir / "launch.log", env)
 
 

@@ -70,6 +70,7 @@ class Evaluation:
     ready_t_s: float = math.nan
     status: dict[str, Any] = field(default_factory=dict)
     rejected_by_reason: dict[str, str] = field(default_factory=dict)
+    phases: list[tuple[float, str]] = field(default_factory=list)
 
     # -- static ---------------------------------------------------------------------------
     @property
@@ -96,10 +97,14 @@ class Evaluation:
         return float(np.sqrt(np.mean(np.square(tol)))) if tol else math.nan
 
     @property
+    def static_rmse_ok(self) -> bool:
+        """The static 2D RMSE within the tolerance (False without points)."""
+        return bool(self.static) and self.static_rmse_2d_m <= self.static_tolerance_m
+
+    @property
     def static_ok(self) -> bool:
         """All planned points measured and the RMSE within the tolerance."""
-        return (bool(self.static) and not self.missing_points
-                and self.static_rmse_2d_m <= self.static_tolerance_m)
+        return not self.missing_points and self.static_rmse_ok
 
     # -- path -----------------------------------------------------------------------------
     def path_errors(self, dims: int) -> np.ndarray:
@@ -183,6 +188,9 @@ def evaluate_bag(plan: DemoPlan, t0_unix_s: float, bag: Path, ev: Evaluation) ->
     status = [m for _, m in topics["/fusion/status"]]
     ready = [_stamp_s(m.header.stamp) for m in status if m.ready]
     ev.ready_t_s = (ready[0] - t0_unix_s) if ready else math.nan
+    for m in status:
+        if not ev.phases or ev.phases[-1][1] != m.phase:
+            ev.phases.append((_stamp_s(m.header.stamp) - t0_unix_s, m.phase))
     if status:
         last = max(status, key=lambda m: (m.imu_samples, m.updates))
         ev.status = {
@@ -199,7 +207,9 @@ def evaluate_bag(plan: DemoPlan, t0_unix_s: float, bag: Path, ev: Evaluation) ->
                 ev.rejected_by_reason = {kv.key: kv.value for kv in st.values}
     tips = [(_stamp_s(m.header.stamp) - t0_unix_s, (m.point.x, m.point.y, m.point.z))
             for _, m in topics["/fusion/tip"]]
-    tips = [tp for tp in tips if math.isfinite(ev.ready_t_s) and tp[0] >= ev.ready_t_s]
+    # after the end of the trajectory the emulators repeat their last sample: not the truth
+    tips = [tp for tp in tips
+            if math.isfinite(ev.ready_t_s) and ev.ready_t_s <= tp[0] <= plan.duration_s]
     if tips:
         ev.track_t_s = np.array([tp[0] for tp in tips])
         ev.track_m = np.array([tp[1] for tp in tips])
@@ -221,6 +231,10 @@ def report_text(ev: Evaluation, paths: dict[str, Path] | None = None) -> str:
              "=" * 78]
     if math.isfinite(ev.ready_t_s):
         lines.append(f"filter ready at trajectory time {ev.ready_t_s:.1f} s")
+    lost = [t for t, phase in ev.phases[1:] if phase == "waiting"]
+    if lost:
+        lines.append(f"  the filter lost its alignment (re-aligned) at t = "
+                     f"{', '.join(f'{t:.1f}' for t in lost)} s")
     lines.append(f"static points ({len(ev.static)}): 2D error vs the paper's static accuracy "
                  "2.0 mm + 0.2 mm/gon tilt")
     lines.append(f"  {'id':>3} {'label':<22} {'t [s]':>6} {'tilt [gon]':>10} {'2D err':>10} "
@@ -233,7 +247,7 @@ def report_text(ev: Evaluation, paths: dict[str, Path] | None = None) -> str:
             f"{_mm(s.sigma_2d_m):>9} {flag}")
     if ev.missing_points:
         lines.append(f"  MISSING: no point for press(es) {', '.join(ev.missing_points)}")
-    verdict = "PASS" if ev.static_ok else "FAIL"
+    verdict = "PASS" if ev.static_rmse_ok else "FAIL"
     lines.append(f"  static 2D RMSE {_mm(ev.static_rmse_2d_m)}, max {_mm(ev.static_max_2d_m)}; "
                  f"tolerance (RMS over the points) {_mm(ev.static_tolerance_m)}: {verdict}")
     lines.append(f"  static 3D RMSE {_mm(ev.static_rmse_3d_m)}")

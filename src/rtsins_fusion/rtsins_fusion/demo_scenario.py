@@ -255,7 +255,7 @@ PRESS_AFTER_S = 0.7
 
 def demo_plan() -> DemoPlan:
     """The demo: the paper's scenario with a point at its ground point, two tilted points on
-    other marks, then a curved path (about 6 m) and a last point at its end. 77 s."""
+    other marks, then a curved path (about 6 m) and a last point at its end. 80 s."""
     scn = Scenario()
     lead = 6.0
     segments = (
@@ -267,7 +267,8 @@ def demo_plan() -> DemoPlan:
         Segment(2.5, G2, yaw_gon=-40.0),                                        # path start
         Segment(10.0, G3, pitch_gon=4.0, yaw_gon=20.0, bulge_m=(-1.2, -1.5, 0.03)),  # path
         Segment(6.0, G3, pitch_gon=4.0, yaw_gon=20.0),                  # path stop, then P3
-        Segment(1.0, G3, pitch_gon=4.0, yaw_gon=20.0),
+        # still standing: the emulators have real data until the demo stops them
+        Segment(4.0, G3, pitch_gon=4.0, yaw_gon=20.0),
     )
     plan = DemoPlan(scenario=scn, lead_s=lead, segments=segments)
     st = plan.segment_starts()
@@ -284,11 +285,11 @@ def demo_plan() -> DemoPlan:
 
 
 def short_plan() -> DemoPlan:
-    """The live-chain test: static start, one eight, a tilted hold for one point. 27 s."""
+    """The live-chain test: static start, one eight, a tilted hold for one point. 28.5 s."""
     scn = Scenario(duration_s=16.0, eights=((4.0, 12.0, 0.0),))
     segments = (
         Segment(1.5, G0, roll_gon=5.0, pitch_gon=-3.0),
-        Segment(5.0, G0, roll_gon=5.0, pitch_gon=-3.0),
+        Segment(7.0, G0, roll_gon=5.0, pitch_gon=-3.0),
     )
     plan = DemoPlan(scenario=scn, lead_s=4.0, segments=segments)
     st = plan.segment_starts()
