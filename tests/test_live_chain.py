@@ -1,0 +1,109 @@
+"""The live chain with real processes and DDS: emulators on ptys -> drivers -> fusion ->
+measurement produce a point, logged and close to the truth.
+
+A short version of `make demo` (``demo_scenario.short_plan``: static start, the paper's first
+eight, a tilted hold): ``ts16-emulator`` and ``mti-emulator`` on pseudo-terminals,
+``smartpole-launch demo`` (drivers, fusion, button, measurement, recorder), and this process
+calling ``/measurement/measure_point`` during the hold. No timing is asserted.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Iterator
+from pathlib import Path
+
+import numpy as np
+import pytest
+import rclpy
+
+from rtsins_fusion import demo_report, demo_scenario
+from rtsins_fusion.core.frames import l_to_enu
+from rtsins_fusion.demo_chain import (
+    ChainClient,
+    choose_domain,
+    sleep_until,
+    start_emulators,
+    start_graph,
+    stop_chain,
+)
+
+#: loose: the chain works end to end (the demo holds the paper's millimetres)
+TOLERANCE_2D_M = 0.01
+TOLERANCE_3D_M = 0.02
+
+
+def chain_output(run_dir: Path) -> str:
+    """The tail of the launcher's and emulators' output, for failure messages."""
+    parts = []
+    for name in ("launch.log", "ts16-emulator.out", "mti-emulator.out"):
+        path = run_dir / name
+        if path.exists():
+            parts.append(f"--- {name}\n" + "\n".join(path.read_text(errors="replace")
+                                                   .splitlines()[-40:]))
+    return "\n".join(parts)
+
+
+@pytest.fixture(scope="module")
+def chain(tmp_path_factory: pytest.TempPathFactory) -> Iterator[dict]:
+    run_dir = tmp_path_factory.mktemp("live_chain")
+    plan = demo_scenario.short_plan()
+    inputs = demo_scenario.write_emulator_inputs(plan, run_dir / "inputs")
+    env = choose_domain()  # the session's domain from the root conftest.py
+    t0 = time.time() + 5.0
+    emus = start_emulators(run_dir, inputs["rts_motion"], inputs["imu_motion"], t0, env)
+    graph = start_graph(run_dir, emus, env)
+    rclpy.init()
+    client = ChainClient("live_chain_test")
+    failures: list[str] = []
+    response = None
+    try:
+        up = client.wait_for(lambda: client.status_count > 0, 60.0)
+        assert up and graph.alive(), "the graph did not come up\n" + chain_output(run_dir)
+        press = plan.presses[0]
+        sleep_until(t0 + press.t_s)
+        assert graph.alive(), chain_output(run_dir)
+        response = client.measure_point(press.label, timeout_s=20.0)
+        client.wait_for(lambda: len(client.points) > 0, 5.0)
+        snapshot = client.snapshot()
+    finally:
+        client.close()
+        rclpy.shutdown()
+        code = stop_chain(graph, emus, failures)
+    yield {"plan": plan, "t0": t0, "run_dir": run_dir, "response": response,
+           "snapshot": snapshot, "launcher_code": code, "failures": failures}
+
+
+def test_a_point_is_measured_logged_and_near_the_truth(chain: dict) -> None:
+    run_dir: Path = chain["run_dir"]
+    response = chain["response"]
+    assert response is not None, "no answer from /measurement/measure_point\n" + chain_output(
+        run_dir)
+    assert response.success, response.message + "\n" + chain_output(run_dir)
+    point = response.point
+    assert point.label == "T1" and point.header.frame_id == "rts_enu"
+    # announced on /measurement/point too
+    assert [p.id for p in chain["snapshot"]["points"]] == [point.id]
+    # and in the durable log, bit for bit
+    rows = demo_report.read_points(run_dir / "measurements")
+    assert [(int(r["id"]), r["label"], r["mode"]) for r in rows] == [(point.id, "T1", "static")]
+    assert float(rows[0]["x_m"]) == point.position.x
+    # against the truth: the ground point in rts_enu (trajectory time = host time - t0)
+    t_mid = int(rows[0]["stamp_ns"]) * 1e-9 - chain["t0"]
+    truth = l_to_enu(demo_scenario.tip_at(chain["plan"], np.array([t_mid]))[0])
+    np.testing.assert_allclose(truth, l_to_enu(np.array(demo_scenario.G0)), atol=1e-9)
+    measured = np.array([point.position.x, point.position.y, point.position.z])
+    error = measured - truth
+    assert np.hypot(*error[:2]) < TOLERANCE_2D_M, f"2D error {error} m"
+    assert np.linalg.norm(error) < TOLERANCE_3D_M, f"3D error {error} m"
+    # the measured tilt is the pole's (about 5.8 gon in the plan)
+    tilt_truth = demo_scenario.tilt_at(chain["plan"], np.array([t_mid]))[0]
+    assert point.tilt_rad == pytest.approx(tilt_truth, abs=0.01)
+
+
+def test_the_chain_ran_and_stopped_cleanly(chain: dict) -> None:
+    run_dir: Path = chain["run_dir"]
+    assert chain["snapshot"]["first_ready_unix_s"] is not None, "the fusion never became ready"
+    assert chain["launcher_code"] == 0, chain_output(run_dir)
+    assert chain["failures"] == [], chain["failures"]
+    assert (run_dir / "bag").is_dir() and any((run_dir / "bag").iterdir())
