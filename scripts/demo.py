@@ -94,7 +94,7 @@ def main(argv: list[str] | None = None) -> int:
             failures.append(f"no static point for {', '.join(ev.missing_points)}")
         if with_path and ev.path_t_s.size < 10:
             failures.append(f"path has {ev.path_t_s.size} points (expected at least 10)")
-        if ev.static and not ev.static_ok:
+        if ev.static and not ev.static_rmse_ok:
             failures.append(
                 f"static 2D RMSE {ev.static_rmse_2d_m * 1e3:.2f} mm exceeds the tolerance "
                 f"{ev.static_tolerance_m * 1e3:.2f} mm")

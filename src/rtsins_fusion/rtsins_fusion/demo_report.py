@@ -140,7 +140,7 @@ def evaluate_points(plan: DemoPlan, t0_unix_s: float, rows: list[dict[str, str]]
                     ev: Evaluation | None = None) -> Evaluation:
     """Compare the logged points with the truth.
 
-    A static point belongs to the last planned point press before its window starts; a press
+    A static point belongs to the last planned point press before its window ends; a press
     without a point is reported missing. A kinematic point is compared with the true tip at
     its stamp.
     """
@@ -156,7 +156,9 @@ def evaluate_points(plan: DemoPlan, t0_unix_s: float, rows: list[dict[str, str]]
             continue
         t_start = int(row["start_ns"]) * 1e-9 - t0_unix_s
         t_end = int(row["end_ns"]) * 1e-9 - t0_unix_s
-        before = [i for i, p in enumerate(presses) if p.t_s <= t_start]
+        # by the window's end: with the fusion's output latency the node's window may start
+        # a little before the press (it skips the settle time by arrival, not by stamp)
+        before = [i for i, p in enumerate(presses) if p.t_s <= t_end]
         index = before[-1] if before else -1
         window = np.linspace(t_start, t_end, 25)
         cov = np.array([[float(row["cov_xx_m2"]), float(row["cov_xy_m2"])],
