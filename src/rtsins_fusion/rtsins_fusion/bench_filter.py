@@ -18,8 +18,8 @@
 - ``agreement``: largest differences between the two filters' positions, tips and attitudes
   at the update epochs, and whether they took the same test decisions: the comparison is only
   honest if both compute the same thing.
-- ``per_call_cpu_us``: CPU microseconds of one prediction and of one tested update, for both
-  filters (a predictions-only run of the same loop is subtracted from the full one).
+- ``per_call``: for both filters, the median wall microseconds of one prediction and of one
+  tested update and their shares of the run, from one more run with every call timed.
 - ``pipeline_imu_samples_per_s``: for information, the whole
   :class:`~rtsins_fusion.core.pipeline.FusionPipeline` (reorder buffer, alignment, outputs at
   the configured rate) over the same sequence.
@@ -73,6 +73,20 @@ class BenchData:
     config: Any
     P0: np.ndarray
     init_z: np.ndarray
+
+
+class Clock:
+    """Per-call wall times by name (the instrumented run of :func:`_per_call`)."""
+
+    def __init__(self) -> None:
+        self.times: dict[str, list[float]] = {}
+
+    def call(self, name: str, fn, *args: Any) -> Any:
+        """``fn(*args)``, its wall time appended under ``name``."""
+        t0 = time.perf_counter()
+        out = fn(*args)
+        self.times.setdefault(name, []).append(time.perf_counter() - t0)
+        return out
 
 
 @dataclass
@@ -150,7 +164,7 @@ def _new_trace(m: int) -> Trace:
 
 
 # ---------------------------------------------------------------------- ours
-def run_core(data: BenchData, trace: bool = False, updates: bool = True) -> Trace | None:
+def run_core(data: BenchData, trace: bool = False, clock: Clock | None = None) -> Trace | None:
     """The core filter over the sequence: predict per sample, tested update per RTS epoch.
 
     Parameters
@@ -159,8 +173,9 @@ def run_core(data: BenchData, trace: bool = False, updates: bool = True) -> Trac
         The sequence.
     trace
         Record the state at each epoch (off while timing).
-    updates
-        False: predictions only (still cut at the RTS stamps), to split the time.
+    clock
+        If given, every predict and update call is timed into it (not while timing the
+        whole run).
 
     Returns
     -------
@@ -181,11 +196,15 @@ def run_core(data: BenchData, trace: bool = False, updates: bool = True) -> Trac
         g, a = gyro[k], accel[k]
         while j < m and rts_t[j] <= tk:
             if rts_t[j] > ekf.t_s:
-                ekf.predict(g, a, rts_t[j] - ekf.t_s)
-            if not updates:
-                j += 1
-                continue
-            res, _, _ = rts_update(ekf, rts_p[j], rts_s[j], True, cfg, testing)
+                if clock is None:
+                    ekf.predict(g, a, rts_t[j] - ekf.t_s)
+                else:
+                    clock.call("predict", ekf.predict, g, a, rts_t[j] - ekf.t_s)
+            if clock is None:
+                res, _, _ = rts_update(ekf, rts_p[j], rts_s[j], True, cfg, testing)
+            else:
+                res, _, _ = clock.call("update", rts_update, ekf, rts_p[j], rts_s[j], True,
+                                       cfg, testing)
             if out is not None:
                 out.r[j], out.C[j] = ekf.r[0], ekf.C[0]
                 out.tip[j] = ekf.r[0] + ekf.C[0] @ tip_b
@@ -194,7 +213,10 @@ def run_core(data: BenchData, trace: bool = False, updates: bool = True) -> Trac
                 out.P_diag[j] = np.diag(ekf.P[0])
             j += 1
         if tk > ekf.t_s:
-            ekf.predict(g, a, tk - ekf.t_s)
+            if clock is None:
+                ekf.predict(g, a, tk - ekf.t_s)
+            else:
+                clock.call("predict", ekf.predict, g, a, tk - ekf.t_s)
     return out
 
 
@@ -301,7 +323,8 @@ class FilterPyErrorStateEKF:
         return float(lom[0]), remove[0] | epoch_rej[0]
 
 
-def run_filterpy(data: BenchData, trace: bool = False, updates: bool = True) -> Trace | None:
+def run_filterpy(data: BenchData, trace: bool = False, clock: Clock | None = None,
+                 ) -> Trace | None:
     """:class:`FilterPyErrorStateEKF` over the sequence, the same loop as :func:`run_core`."""
     f = FilterPyErrorStateEKF(data)
     out = _new_trace(len(data.rts_p)) if trace else None
@@ -314,11 +337,14 @@ def run_filterpy(data: BenchData, trace: bool = False, updates: bool = True) -> 
         g, a = gyro[k], accel[k]
         while j < m and rts_t[j] <= tk:
             if rts_t[j] > f.t_s:
-                f.predict(g, a, rts_t[j] - f.t_s)
-            if not updates:
-                j += 1
-                continue
-            lom, removed = f.update(rts_p[j], rts_s[j])
+                if clock is None:
+                    f.predict(g, a, rts_t[j] - f.t_s)
+                else:
+                    clock.call("predict", f.predict, g, a, rts_t[j] - f.t_s)
+            if clock is None:
+                lom, removed = f.update(rts_p[j], rts_s[j])
+            else:
+                lom, removed = clock.call("update", f.update, rts_p[j], rts_s[j])
             if out is not None:
                 out.r[j], out.C[j] = f.r, f.C
                 out.tip[j] = f.r + f.C @ tip_b
@@ -326,7 +352,10 @@ def run_filterpy(data: BenchData, trace: bool = False, updates: bool = True) -> 
                 out.P_diag[j] = np.diag(f.kf.P)
             j += 1
         if tk > f.t_s:
-            f.predict(g, a, tk - f.t_s)
+            if clock is None:
+                f.predict(g, a, tk - f.t_s)
+            else:
+                clock.call("predict", f.predict, g, a, tk - f.t_s)
     return out
 
 
@@ -375,13 +404,18 @@ def _timed(fn, data: BenchData, **kwargs: Any) -> tuple[float, float]:
     return time.perf_counter() - w0, time.process_time() - c0
 
 
-def _split(total: list[tuple[float, float]], predict_only: list[tuple[float, float]],
-           n_predict: int, n_update: int) -> dict[str, float]:
-    """Per-call CPU microseconds of predict and of a tested update (medians)."""
-    med = statistics.median
-    t_all, t_pred = med(c for _, c in total), med(c for _, c in predict_only)
-    return {"predict_us": t_pred / n_predict * 1e6,
-            "update_us": (t_all - t_pred) / n_update * 1e6}
+def _per_call(fn, data: BenchData) -> dict[str, float]:
+    """One run with every call timed: median microseconds per call and share of the run."""
+    clock = Clock()
+    w0 = time.perf_counter()
+    fn(data, clock=clock)
+    wall = time.perf_counter() - w0
+    out: dict[str, float] = {}
+    for name, times in clock.times.items():
+        out[f"{name}_us_median"] = statistics.median(times) * 1e6
+        out[f"{name}_calls"] = len(times)
+        out[f"{name}_share"] = sum(times) / wall
+    return out
 
 
 def measure(repeats: int = REPEATS, duration_s: float = DURATION_S) -> dict[str, Any]:
@@ -401,17 +435,14 @@ def measure(repeats: int = REPEATS, duration_s: float = DURATION_S) -> dict[str,
     data = make_data(duration_s=duration_s)
     n = data.t_imu.size - 1
     agree = agreement(run_core(data, trace=True), run_filterpy(data, trace=True))
-    ours, theirs, pipe, ours_p, theirs_p = [], [], [], [], []
+    ours, theirs, pipe = [], [], []
     for _ in range(repeats):
         ours.append(_timed(run_core, data))
         theirs.append(_timed(run_filterpy, data))
-        ours_p.append(_timed(run_core, data, updates=False))
-        theirs_p.append(_timed(run_filterpy, data, updates=False))
     for _ in range(max(1, repeats // 2)):
         pipe.append(_timed(run_pipeline, data))
     med = statistics.median
     m = len(data.rts_p)
-    n_predict = n + int(np.sum(np.isin(data.rts_t, data.t_imu, invert=True)))
     ow, oc = med(w for w, _ in ours), med(c for _, c in ours)
     tw, tc = med(w for w, _ in theirs), med(c for _, c in theirs)
     return {
@@ -424,14 +455,13 @@ def measure(repeats: int = REPEATS, duration_s: float = DURATION_S) -> dict[str,
         "imu_samples_per_s_best": n / min(w for w, _ in ours),
         "filterpy_imu_samples_per_s_best": n / min(w for w, _ in theirs),
         "pipeline_imu_samples_per_s": n / med(w for w, _ in pipe),
-        "per_call_cpu_us": {"ours": _split(ours, ours_p, n_predict, m),
-                            "filterpy": _split(theirs, theirs_p, n_predict, m)},
+        "per_call": {"ours": _per_call(run_core, data),
+                     "filterpy": _per_call(run_filterpy, data)},
         "repeats": repeats,
         "per_run_s": {"ours_wall": [w for w, _ in ours], "filterpy_wall": [w for w, _ in theirs],
                       "pipeline_wall": [w for w, _ in pipe]},
         "imu_samples": n,
         "rts_epochs": m,
-        "predict_calls": n_predict,
         "imu_rate_hz": IMU_RATE_HZ,
         "rts_rate_hz": RTS_RATE_HZ,
         "duration_s": duration_s,
