@@ -310,9 +310,7 @@ class BatchEKF:
             T[POS, VEL] = dt * np.eye(3)
             self._qdt = self._q_diag * dt
             self._dt_cached = dt
-        if not self.P.flags.c_contiguous:  # the diagonal view below needs it
-            self.P = np.ascontiguousarray(self.P)
-        P = self.P[0]
+        P = self._p_one()  # the diagonal view below needs it contiguous
         np.matmul(T, P, out=self._TP)
         np.matmul(self._TP, T.T, out=P)
         P += P.T  # numpy buffers the overlapping transpose
@@ -356,6 +354,11 @@ class BatchEKF:
         dx
             The estimated error state that was fed back (N, 15).
         """
+        if self.n == 1:
+            return self.correct_one(
+                d[0], H[0], R[0], None if PHt is None else PHt[0], None if D is None else D[0],
+                None if D_inv is None else D_inv[0],
+            )[None]
         if not (np.all(np.isfinite(d)) and np.all(np.isfinite(H)) and np.all(np.isfinite(R))):
             raise FilterInputError("measurement update with non-finite values")
         if PHt is None or D is None:
@@ -371,13 +374,57 @@ class BatchEKF:
         self.inject(dx)
         return dx
 
+    def correct_one(
+        self,
+        d: np.ndarray,
+        H: np.ndarray,
+        R: np.ndarray,
+        PHt: np.ndarray | None = None,
+        D: np.ndarray | None = None,
+        D_inv: np.ndarray | None = None,
+    ) -> np.ndarray:
+        """:meth:`correct` of a single filter (N = 1) on 2-D arrays (F-eq A3, closed loop).
+
+        The same arithmetic without the run axis: ``d`` (m,), ``H`` (m, 15), ``R`` (m, m),
+        optional ``PHt`` (15, m), ``D`` and ``D_inv`` (m, m); returns ``dx`` (15,). The
+        covariance is written into the filter's buffer (Joseph form, symmetrised).
+        """
+        if not (np.isfinite(d).all() and np.isfinite(H).all() and np.isfinite(R).all()):
+            raise FilterInputError("measurement update with non-finite values")
+        P = self._p_one()
+        if PHt is None or D is None:
+            PHt = P @ H.T
+            D = H @ PHt + R
+            D = 0.5 * (D + D.T)
+        K = np.linalg.solve(D, PHt.T).T if D_inv is None else PHt @ D_inv
+        dx = K @ d
+        IKH = _EYE15 - K @ H
+        P_new = IKH @ P @ IKH.T + K @ R @ K.T
+        np.add(P_new, P_new.T, out=P)
+        P *= 0.5
+        self._inject_one(dx)
+        return dx
+
+    def _p_one(self) -> np.ndarray:
+        """``P[0]`` as a C-contiguous view the N = 1 paths update in place."""
+        if not self.P.flags.c_contiguous:
+            self.P = np.ascontiguousarray(self.P)
+        return self.P[0]
+
+    def _inject_one(self, dx: np.ndarray) -> None:
+        """:meth:`inject` for N = 1: ``C <- Exp(phi) C``, the rest added in the buffer."""
+        x = self._x[0]
+        E = np.array(rodrigues(*dx[ATT].tolist())).reshape(3, 3)
+        x[0:9] = (E @ x[0:9].reshape(3, 3)).reshape(9)
+        x[9:15] += dx[3:9]  # v, r  <- dv, dr
+        x[18:24] += dx[9:15]  # ba, bg <- dba, dbg
+
     def inject(self, dx: np.ndarray) -> None:
         """Feed an error-state estimate back into the nominal state (closed loop, reset)."""
         if self.n == 1:
-            E = np.array(rodrigues(*dx[0, ATT].tolist())).reshape(1, 3, 3)
-            self.C = E @ self.C
-        else:
-            self.C = exp_so3(dx[:, ATT]) @ self.C
+            self._inject_one(dx[0])
+            return
+        self.C = exp_so3(dx[:, ATT]) @ self.C
         self.v = self.v + dx[:, VEL]
         self.r = self.r + dx[:, POS]
         self.ba = self.ba + dx[:, BA]

@@ -8,6 +8,8 @@ tested against numeric ones.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from rtsins_fusion.core.filter import ATT, BG, N_STATES, POS, VEL
@@ -124,6 +126,54 @@ def spherical_model(
     d = p_obs - p_pred
     d[:, 0] = wrap_pi(d[:, 0])
     return d, H, p_pred
+
+
+def spherical_model_one(
+    C: np.ndarray, r: np.ndarray, lever_arm_m: np.ndarray, p_obs: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`spherical_model` of one filter in plain floats (F-eq 13-17).
+
+    Parameters
+    ----------
+    C, r
+        Nominal attitude (3, 3) and IMU position (3,).
+    lever_arm_m
+        IMU -> prism, body (3,).
+    p_obs
+        Observed ``[R, zeta, D]`` (3,).
+
+    Returns
+    -------
+    d, H
+        Innovations (3,) with the Hz difference wrapped to [-pi, pi), and H (3, 15):
+        ``H = dXi/dr [-[C l]x, 0, I, 0, 0]`` (F-eq 10, 17).
+    """
+    c00, c01, c02, c10, c11, c12, c20, c21, c22 = C.ravel().tolist()
+    l0, l1, l2 = lever_arm_m.tolist()
+    # F-eq 15: prism centre r + C l; u = C l is the lever arm in the l-frame
+    u0 = c00 * l0 + c01 * l1 + c02 * l2
+    u1 = c10 * l0 + c11 * l1 + c12 * l2
+    u2 = c20 * l0 + c21 * l1 + c22 * l2
+    r0, r1, r2 = r.tolist()
+    x, y, z = r0 + u0, r1 + u1, r2 + u2
+    rho2 = x * x + y * y
+    rho = math.sqrt(rho2)
+    d2 = rho2 + z * z
+    dist = math.sqrt(d2)
+    # F-eq 14 and 16: predicted observation, innovation (Hz wrapped)
+    hz = math.atan2(y, x) % (2.0 * math.pi)
+    zen = math.acos(min(1.0, max(-1.0, -z / dist)))
+    o0, o1, o2 = p_obs.tolist()
+    d_hz = (o0 - hz + math.pi) % (2.0 * math.pi) - math.pi
+    # F-eq 17: rows of dXi/dr (as xi_jacobian) times [-[u]x | I] on the attitude and position
+    rows = ((-y / rho2, x / rho2, 0.0),
+            (-z * x / (rho * d2), -z * y / (rho * d2), rho / d2),
+            (x / dist, y / dist, z / dist))
+    H = np.zeros((3, N_STATES))
+    H[:, ATT] = [(-(j1 * u2 - j2 * u1), -(j2 * u0 - j0 * u2), -(j0 * u1 - j1 * u0))
+                 for j0, j1, j2 in rows]
+    H[:, POS] = rows
+    return np.array([d_hz, o1 - zen, o2 - dist]), H
 
 
 def cartesian_observation(

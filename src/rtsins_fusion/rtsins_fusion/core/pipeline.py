@@ -72,6 +72,8 @@ def rts_update(
     (F-eq B14).
     """
     n = ekf.n
+    if n == 1 and config.model == "spherical":
+        return _spherical_update_one(ekf, p_obs, sigma, distance_valid, config, testing)
     p = np.broadcast_to(p_obs, (n, 3)).copy()
     sig = np.broadcast_to(sigma, (n, 3))
     extra: dict[str, np.ndarray] = {}
@@ -92,6 +94,28 @@ def rts_update(
         extra["group_xy"] = bias_test(res.d, res.D_inv, E_xy)
         extra["distance_bias"] = bias_test(res.d, res.D_inv, E_d)
     return res, names, extra
+
+
+def _spherical_update_one(
+    ekf: BatchEKF, p_obs: np.ndarray, sigma: np.ndarray, distance_valid: bool,
+    config: FusionConfig, testing: bool,
+) -> tuple[EpochResult, tuple[str, ...], dict[str, np.ndarray]]:
+    """:func:`rts_update` of a single filter with the spherical model (the tracking hot path).
+
+    The model in plain floats (:func:`~rtsins_fusion.core.observations.spherical_model_one`),
+    ``R = diag(sigma^2)`` of the rows used, then the tested update (F-eq 16-19, A3).
+    """
+    d, H = obs.spherical_model_one(ekf.C[0], ekf.r[0], config.lever_arm,
+                                   np.asarray(p_obs, dtype=float).reshape(3))
+    sig = np.asarray(sigma, dtype=float).reshape(3)
+    if distance_valid:
+        names = obs.SPHERICAL_NAMES
+    else:
+        d, H, sig = d[:2], H[:2], sig[:2]
+        names = obs.SPHERICAL_NAMES[:2]
+    R = np.diag(sig * sig)
+    res = tested_update(ekf, d[None], H[None], R[None], config.alpha0, config.beta, testing)
+    return res, names, {}
 
 
 class FusionPipeline:

@@ -154,6 +154,8 @@ def tested_update(
     """
     n_obs = d.shape[1]
     levels = levels_for(alpha0, beta, n_obs)
+    if ekf.n == 1:
+        return _tested_update_one(ekf, d[0], H[0], R[0], levels, enabled)
     PHt, D = ekf.innovation_covariance(H, R)
     D_inv = np.linalg.inv(D)
     lom = lom_statistic(d, D_inv)
@@ -179,4 +181,95 @@ def tested_update(
     return EpochResult(
         d=d_in, sigma_d=sigma_d, w=w, lom=lom, lom_rejected=lom_rej, removed=remove,
         epoch_rejected=epoch_rej, mdb=mdb(D_inv, levels.lambda0), levels=levels, D_inv=D_inv,
+    )
+
+
+def inverse_small(D: np.ndarray) -> np.ndarray:
+    """Inverse of an innovation VCM (m, m): closed form (adjugate) for m <= 3, else LAPACK.
+
+    ``D = R + H P H^T`` is symmetric positive definite, so the adjugate over the determinant
+    is as accurate as an LU inverse at these sizes and needs no LAPACK call.
+
+    Raises
+    ------
+    numpy.linalg.LinAlgError
+        Singular or non-finite determinant.
+    """
+    m = D.shape[0]
+    if m == 3:
+        a, b, c, d, e, f, g, h, i = D.ravel().tolist()
+        A, B, C = e * i - f * h, f * g - d * i, d * h - e * g
+        det = a * A + b * B + c * C
+        if not (math.isfinite(det) and det != 0.0):
+            raise np.linalg.LinAlgError("singular innovation covariance")
+        s = 1.0 / det
+        return np.array([[A * s, (c * h - b * i) * s, (b * f - c * e) * s],
+                         [B * s, (a * i - c * g) * s, (c * d - a * f) * s],
+                         [C * s, (b * g - a * h) * s, (a * e - b * d) * s]])
+    if m == 2:
+        a, b, c, d = D.ravel().tolist()
+        det = a * d - b * c
+        if not (math.isfinite(det) and det != 0.0):
+            raise np.linalg.LinAlgError("singular innovation covariance")
+        s = 1.0 / det
+        return np.array([[d * s, -b * s], [-c * s, a * s]])
+    return np.linalg.inv(D)
+
+
+def _decide_one(
+    lom: float, w: np.ndarray, levels: TestLevels, enabled: bool
+) -> tuple[bool, int, bool]:
+    """:func:`decide` for one filter: (LOM rejects, index to remove or -1, epoch rejected).
+
+    With ``enabled`` False only the LOM statistic is judged; nothing is removed.
+    """
+    lom_rej = lom > levels.lom_threshold
+    if not (enabled and lom_rej):
+        return lom_rej, -1, False
+    absw = np.abs(w)
+    worst = int(np.argmax(absw))
+    if absw[worst] > levels.w_threshold:
+        return True, worst, False
+    return True, -1, True
+
+
+def _tested_update_one(
+    ekf: BatchEKF, d: np.ndarray, H: np.ndarray, R: np.ndarray, levels: TestLevels,
+    enabled: bool,
+) -> EpochResult:
+    """:func:`tested_update` of a single filter on 2-D arrays (F-eq 18-19, A3).
+
+    The same statistics and decisions without the run axis (the hot path of a tracking
+    pipeline); the result carries the run axis of length 1 like the batched one.
+    """
+    n_obs = d.shape[0]
+    P = ekf._p_one()
+    PHt = P @ H.T
+    D = H @ PHt + R
+    D = 0.5 * (D + D.T)
+    D_inv = inverse_small(D)
+    Dd = D_inv @ d
+    dinv_diag = D_inv.diagonal()
+    lom = float(d @ Dd)  # F-eq 18
+    w = Dd / np.sqrt(dinv_diag)  # F-eq 19
+    lom_rej, worst, epoch_rej = _decide_one(lom, w, levels, enabled)
+    remove = np.zeros(n_obs, dtype=bool)
+    if worst >= 0:
+        remove[worst] = True
+    if worst >= 0 or epoch_rej:
+        # drop by zeroing rows of H, d and R (unit variance on the diagonal), as batched
+        keep = np.zeros(n_obs) if epoch_rej else (~remove).astype(float)
+        d_use = d * keep
+        H = H * keep[:, None]
+        R = R * keep[:, None] * keep[None, :] + np.diag(1.0 - keep)
+        PHt = P @ H.T
+        D_use = H @ PHt + R
+        ekf.correct_one(d_use, H, R, PHt, 0.5 * (D_use + D_use.T), None)
+    else:
+        ekf.correct_one(d, H, R, PHt, D, D_inv)
+    return EpochResult(
+        d=d[None], sigma_d=np.sqrt(D.diagonal())[None], w=w[None], lom=np.array([lom]),
+        lom_rejected=np.array([lom_rej]), removed=remove[None],
+        epoch_rejected=np.array([epoch_rej]),
+        mdb=np.sqrt(levels.lambda0 / dinv_diag)[None], levels=levels, D_inv=D_inv[None],
     )
