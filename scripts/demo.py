@@ -3,9 +3,11 @@
 1. The demo's trajectory (``rtsins_fusion.demo_scenario``: the paper's 30 s scenario after a
    static lead-in, then points on other marks and a walked path) becomes the emulators' motion
    files, with the paper's IMU noise; the TS16 emulator adds the paper's RTS noise.
-2. ``ts16-emulator`` and ``mti-emulator`` start on pseudo-terminals with a common ``--t0``
-   a few seconds ahead; ``smartpole-launch local`` starts the drivers on their ptys, the
-   fusion, the button (sim backend), the measurement node and the recorder.
+2. ``smartpole-launch demo`` (graph.yaml's ``local`` with the emulators' calibration,
+   ``config/demo_graph.yaml``) starts the fusion, the button (sim backend), the measurement
+   node and the recorder; once they listen, ``ts16-emulator`` and ``mti-emulator`` start on
+   pseudo-terminals with a common ``--t0`` a few seconds ahead, and a second launcher starts
+   the drivers on their ptys.
 3. This process presses the button at the planned times (``/button_node/sim_line``): short
    presses for static points, two long presses for a path.
 4. At the end the graph is stopped as Ctrl-C would, and the report compares the measurement
@@ -25,10 +27,10 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-#: host time of trajectory time 0, this long after the emulators are asked to start: the
-#: graph starts meanwhile; the plan's static lead-in covers a slow start on a busy machine
-T0_AHEAD_S = 5.0
-#: how long the graph may take until the button node listens and the fusion reports
+#: host time of trajectory time 0, this long after the emulators are started (the graph is up
+#: by then); the drivers start meanwhile, the plan's static lead-in covers a slow start
+T0_AHEAD_S = 4.0
+#: how long the drivers may take until the fusion reports
 GRAPH_UP_TIMEOUT_S = 60.0
 
 
@@ -115,67 +117,63 @@ def main(argv: list[str] | None = None) -> int:
 
 def run_chain(plan, run_dir: Path, inputs: dict[str, Path], env: dict[str, str],
               failures: list[str]) -> dict | None:
-    """Run emulators, graph and the button presses; return t0 and what the client collected.
+    """Run the chain and the button presses; return t0 and what the client collected.
 
     Failures are appended to ``failures``; None when the chain did not get far enough to be
     evaluated.
     """
     import rclpy
 
-    from rtsins_fusion.demo_chain import ChainClient, start_emulators, start_graph, stop_chain
+    from rtsins_fusion.demo_chain import Chain, ChainClient
     from rtsins_fusion.demo_scenario import PATH_START, PATH_STOP, POINT
 
-    t0 = time.time() + T0_AHEAD_S
-    try:
-        emus = start_emulators(run_dir, inputs["rts_motion"], inputs["imu_motion"], t0, env)
-    except (RuntimeError, OSError) as exc:
-        failures.append(f"emulators: {exc}")
-        return None
-    log(f"emulators up: TS16 on {emus.rts_port}, MTi on {emus.imu_port}, t0 {t0:.3f} "
-        f"(in {t0 - time.time():.1f} s)")
-    graph = start_graph(run_dir, emus, env)
-    log(f"graph starting: smartpole-launch local (output in {graph.output})")
     rclpy.init()
     client = ChainClient()
+    chain = Chain(run_dir, env)
     snapshot: dict = {}
     try:
-        if not client.wait_for(lambda: client.button_connected() and client.status_count > 0,
-                               GRAPH_UP_TIMEOUT_S) or not graph.alive():
-            failures.append("the graph did not come up (no button node or no /fusion/status); "
-                            f"see {graph.output}")
+        log(f"starting fusion, button, measurement, recorder (output in {run_dir / 'launch.log'})")
+        try:
+            t0 = chain.start(inputs["rts_motion"], inputs["imu_motion"], client, T0_AHEAD_S)
+        except (RuntimeError, OSError) as exc:
+            failures.append(str(exc))
             return None
-        log(f"graph up at trajectory time {time.time() - t0:+.1f} s")
+        log(f"graph listening; emulators up (TS16 {chain.emus.rts_port}, MTi "
+            f"{chain.emus.imu_port}), trajectory time 0 in {t0 - time.time():.1f} s; drivers "
+            f"starting (output in {chain.drivers.output})")
+        if not client.wait_for(lambda: client.status_count > 0 or not chain.alive(),
+                               GRAPH_UP_TIMEOUT_S) or not chain.alive():
+            failures.append("no /fusion/status: the drivers' data did not reach the fusion; "
+                            + "; ".join(chain.dead()))
+            return None
+        log(f"data flowing at trajectory time {time.time() - t0:+.1f} s")
         watcher = PhaseWatcher(client, t0)
         names = {POINT: "short press (static point)", PATH_START: "long press (start path)",
                  PATH_STOP: "long press (stop path)"}
         for press in sorted(plan.presses, key=lambda p: p.t_s):
-            watcher.wait_until(t0 + press.t_s - 0.05, graph, emus)
-            if not (graph.alive() and emus.ts16.alive() and emus.mti.alive()):
+            watcher.wait_until(t0 + press.t_s - 0.05, chain)
+            if not chain.alive():
                 break
             client.press(t0 + press.t_s, press.hold_s)
             log(f"t={press.t_s:5.1f} s  {names[press.kind]}: {press.label}")
         # the last point takes a few seconds after its press; stop before the motion ends
         n_points = sum(p.kind == POINT for p in plan.presses)
         end = t0 + plan.duration_s - 0.5
-        while time.time() < end and graph.alive():
-            watcher.wait_until(min(end, time.time() + 0.5), graph, emus)
+        while time.time() < end and chain.alive():
+            watcher.wait_until(min(end, time.time() + 0.5), chain)
             if sum(p.mode == 0 for p in client.snapshot()["points"]) >= n_points:
-                watcher.wait_until(time.time() + 0.5, graph, emus)  # the path's last publish
+                watcher.wait_until(time.time() + 0.5, chain)  # the path's last publish
                 break
         snapshot = client.snapshot()
-        for child in (graph, emus.ts16, emus.mti):
-            if not child.alive():
-                failures.append(f"{child.name} ended early with code {child.process.returncode};"
-                                f" see {child.output}")
+        failures.extend(f"{d}: ended early" for d in chain.dead())
     finally:
         client.close()
         rclpy.shutdown()
         # the sources first: with no data in flight the nodes stop without a message arriving
-        # during their shutdown (the measurement node can die of that, see stop_chain)
-        code = stop_chain(graph, emus, failures)
-        log(f"emulators stopped, graph stopped (launcher code {code})")
-    status = snapshot.get("status")
-    if status is None or not snapshot.get("first_ready_unix_s"):
+        # during their shutdown (see Chain.stop)
+        codes = chain.stop(failures)
+        log("stopped: " + ", ".join(f"{k} code {v}" for k, v in codes.items()))
+    if not snapshot.get("first_ready_unix_s"):
         failures.append("the fusion never became ready")
     return {"t0": t0, "points": snapshot.get("points", []), "path": snapshot.get("path")}
 
@@ -189,7 +187,7 @@ class PhaseWatcher:
         self.told = 0
         self.points_told = 0
 
-    def wait_until(self, t_unix_s: float, graph, emus) -> None:
+    def wait_until(self, t_unix_s: float, chain) -> None:
         """Sleep until ``t_unix_s`` or until a process of the chain ends."""
         from rtsins_fusion.demo_chain import sleep_until
 
@@ -204,7 +202,7 @@ class PhaseWatcher:
                     log(f"t={time.time() - self.t0:5.1f} s  {kind} point {p.id} measured "
                         f"({p.position.x:.4f}, {p.position.y:.4f}, {p.position.z:.4f}) m")
             self.points_told = len(snap["points"])
-            if not (graph.alive() and emus.ts16.alive() and emus.mti.alive()):
+            if not chain.alive():
                 return
             sleep_until(min(t_unix_s, time.time() + 0.25))
 

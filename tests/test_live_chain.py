@@ -2,14 +2,13 @@
 measurement produce a point, logged and close to the truth.
 
 A short version of `make demo` (``demo_scenario.short_plan``: static start, the paper's first
-eight, a tilted hold): ``ts16-emulator`` and ``mti-emulator`` on pseudo-terminals,
-``smartpole-launch demo`` (drivers, fusion, button, measurement, recorder), and this process
-calling ``/measurement/measure_point`` during the hold. No timing is asserted.
+eight, a tilted hold): ``smartpole-launch demo`` (fusion, button, measurement, recorder), then
+``ts16-emulator`` and ``mti-emulator`` on pseudo-terminals and the drivers on them, and this
+process calling ``/measurement/measure_point`` during the hold. No timing is asserted.
 """
 
 from __future__ import annotations
 
-import time
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -19,14 +18,7 @@ import rclpy
 
 from rtsins_fusion import demo_report, demo_scenario
 from rtsins_fusion.core.frames import l_to_enu
-from rtsins_fusion.demo_chain import (
-    ChainClient,
-    choose_domain,
-    sleep_until,
-    start_emulators,
-    start_graph,
-    stop_chain,
-)
+from rtsins_fusion.demo_chain import Chain, ChainClient, choose_domain, sleep_until
 
 #: loose: the chain works end to end (the demo holds the paper's millimetres)
 TOLERANCE_2D_M = 0.01
@@ -36,7 +28,7 @@ TOLERANCE_3D_M = 0.02
 def chain_output(run_dir: Path) -> str:
     """The tail of the launcher's and emulators' output, for failure messages."""
     parts = []
-    for name in ("launch.log", "ts16-emulator.out", "mti-emulator.out"):
+    for name in ("launch.log", "launch_drivers.log", "ts16-emulator.out", "mti-emulator.out"):
         path = run_dir / name
         if path.exists():
             parts.append(f"--- {name}\n" + "\n".join(path.read_text(errors="replace")
@@ -50,28 +42,24 @@ def chain(tmp_path_factory: pytest.TempPathFactory) -> Iterator[dict]:
     plan = demo_scenario.short_plan()
     inputs = demo_scenario.write_emulator_inputs(plan, run_dir / "inputs")
     env = choose_domain()  # the session's domain from the root conftest.py
-    t0 = time.time() + 5.0
-    emus = start_emulators(run_dir, inputs["rts_motion"], inputs["imu_motion"], t0, env)
-    graph = start_graph(run_dir, emus, env)
     rclpy.init()
     client = ChainClient("live_chain_test")
+    chain = Chain(run_dir, env)
     failures: list[str] = []
-    response = None
     try:
-        up = client.wait_for(lambda: client.status_count > 0, 60.0)
-        assert up and graph.alive(), "the graph did not come up\n" + chain_output(run_dir)
+        t0 = chain.start(inputs["rts_motion"], inputs["imu_motion"], client)
         press = plan.presses[0]
         sleep_until(t0 + press.t_s)
-        assert graph.alive(), chain_output(run_dir)
+        assert chain.alive(), "; ".join(chain.dead()) + "\n" + chain_output(run_dir)
         response = client.measure_point(press.label, timeout_s=20.0)
         client.wait_for(lambda: len(client.points) > 0, 5.0)
         snapshot = client.snapshot()
     finally:
         client.close()
         rclpy.shutdown()
-        code = stop_chain(graph, emus, failures)
+        codes = chain.stop(failures)
     yield {"plan": plan, "t0": t0, "run_dir": run_dir, "response": response,
-           "snapshot": snapshot, "launcher_code": code, "failures": failures}
+           "snapshot": snapshot, "codes": codes, "failures": failures}
 
 
 def test_a_point_is_measured_logged_and_near_the_truth(chain: dict) -> None:
@@ -104,6 +92,7 @@ def test_a_point_is_measured_logged_and_near_the_truth(chain: dict) -> None:
 def test_the_chain_ran_and_stopped_cleanly(chain: dict) -> None:
     run_dir: Path = chain["run_dir"]
     assert chain["snapshot"]["first_ready_unix_s"] is not None, "the fusion never became ready"
-    assert chain["launcher_code"] == 0, chain_output(run_dir)
+    assert chain["codes"]["launch"] == 0 and chain["codes"]["launch_drivers"] == 0, (
+        chain_output(run_dir))
     assert chain["failures"] == [], chain["failures"]
     assert (run_dir / "bag").is_dir() and any((run_dir / "bag").iterdir())

@@ -154,27 +154,107 @@ def start_emulators(run_dir: Path, rts_motion: Path, imu_motion: Path, t0_unix_s
     return emus
 
 
-def start_graph(run_dir: Path, emus: Emulators, env: dict[str, str],
-                extra: tuple[str, ...] = ()) -> Child:
-    """``smartpole-launch demo`` on the emulators' ports; logs, bag and measurements in run_dir.
+#: started first, so they listen before any data flows; the drivers once the ports exist
+CORE_NODES = ("fusion_node", "button_node", "measurement_node", "recorder")
+DRIVER_NODES = ("rts_driver_node", "imu_driver_node")
+
+
+def launch(run_dir: Path, name: str, nodes: tuple[str, ...], env: dict[str, str]) -> Child:
+    """``smartpole-launch demo --only NODES``; its output in ``run_dir/<name>.log``.
 
     The ``demo`` profile (``config/demo_graph.yaml``) is graph.yaml's ``local`` with the
-    recorder and measurement on and the emulator's calibrated RTS request-to-epoch time.
-    Returns the launcher's child; its output (every node's, prefixed) is ``run_dir/launch.log``
-    and each node's own is in ``run_dir/logs/<node>.log``.
+    recorder and measurement on, the emulator's calibrated RTS request-to-epoch time and a
+    longer reorder buffer. The emulators' ports are their links in ``run_dir``. Each node's own
+    output is also in ``run_dir/logs/<node>.log``.
     """
-    args = [f"rts_port:={emus.rts_port}", f"imu_port:={emus.imu_port}",
+    args = [f"rts_port:={run_dir / 'ttyTS16'}", f"imu_port:={run_dir / 'ttyMTI'}",
             f"measurement_dir:={run_dir / 'measurements'}", f"bag_path:={run_dir / 'bag'}"]
-    return spawn("smartpole-launch", [
+    return spawn(name, [
         sys.executable, "-m", "rtsins_fusion.launcher", "demo",
-        "--profiles", str(resolve_file(DEMO_PROFILES)),
-        *args, *extra, "--log-dir", str(run_dir / "logs"), "--sigint-timeout", "15",
-    ], run_dir / "launch.log", env)
+        "--profiles", str(resolve_file(DEMO_PROFILES)), *args, "--only", ",".join(nodes),
+        "--log-dir", str(run_dir / "logs"), "--sigint-timeout", "15",
+    ], run_dir / f"{name}.log", env)
 
 
-def stop_graph(graph: Child, timeout_s: float = 60.0) -> int:
-    """Stop the graph as Ctrl-C would (SIGINT to the launcher); return the launcher's code."""
-    return graph.stop(signal.SIGINT, timeout_s)
+class Chain:
+    """Emulators, drivers, fusion, button, measurement and recorder of one run.
+
+    :meth:`start` brings them up in an order that does not depend on how fast a busy machine
+    starts processes: first the fusion, button, measurement node and recorder; once the client
+    sees them listening, the emulators with trajectory time 0 ``t0_ahead_s`` later; then the
+    drivers on the emulators' ptys. :meth:`stop` stops whatever was started.
+
+    Parameters
+    ----------
+    run_dir : Path
+        Where the ports, logs, bag and measurement log go.
+    env : dict
+        Environment of the children (see :func:`choose_domain`).
+    """
+
+    def __init__(self, run_dir: Path, env: dict[str, str]) -> None:
+        self.run_dir = run_dir
+        self.env = env
+        self.graph: Child | None = None
+        self.drivers: Child | None = None
+        self.emus: Emulators | None = None
+        self.t0_unix_s = float("nan")
+
+    def children(self) -> list[Child]:
+        """Every child started so far."""
+        out = [c for c in (self.graph, self.drivers) if c is not None]
+        return out + ([self.emus.ts16, self.emus.mti] if self.emus else [])
+
+    def alive(self) -> bool:
+        """True while every child started so far runs."""
+        return all(c.alive() for c in self.children())
+
+    def dead(self) -> list[str]:
+        """Children that ended, with their codes and where their output is."""
+        return [f"{c.name} ended with code {c.process.returncode} (see {c.output})"
+                for c in self.children() if not c.alive()]
+
+    def start(self, rts_motion: Path, imu_motion: Path, client: ChainClient,
+              t0_ahead_s: float = 4.0, up_timeout_s: float = 90.0) -> float:
+        """Start everything; return t0 (host time of trajectory time 0).
+
+        Raises
+        ------
+        RuntimeError
+            When a part does not come up (what was started stays for :meth:`stop`).
+        """
+        self.graph = launch(self.run_dir, "launch", CORE_NODES, self.env)
+        if not client.wait_for(lambda: client.core_listening() or not self.alive(),
+                               up_timeout_s) or not self.alive():
+            raise RuntimeError("fusion, button, measurement or recorder did not come up: "
+                               + "; ".join(self.dead() or [f"see {self.graph.output}"]))
+        self.t0_unix_s = time.time() + t0_ahead_s
+        self.emus = start_emulators(self.run_dir, rts_motion, imu_motion, self.t0_unix_s,
+                                    self.env)
+        self.drivers = launch(self.run_dir, "launch_drivers", DRIVER_NODES, self.env)
+        return self.t0_unix_s
+
+    def stop(self, failures: list[str], quiet_s: float = 1.5) -> dict[str, int]:
+        """Stop the emulators, let the data drain, then the launchers; return the exit codes.
+
+        Stopping the sources first keeps messages from arriving while the nodes shut down: an
+        rclpy executor that takes a message after the context ended raises ``RuntimeError``
+        in ``take_message`` (seen in measurement_node, which then exits 1 and the launcher
+        reports an unclean shutdown). The drivers report the lost ports; that is expected.
+        Non-zero codes are added to ``failures``.
+        """
+        codes: dict[str, int] = {}
+        if self.emus is not None:
+            codes.update(self.emus.stop())
+            time.sleep(quiet_s)
+        for child in (self.drivers, self.graph):
+            if child is not None:
+                codes[child.name] = child.stop(signal.SIGINT, 60.0)
+        for name, code in codes.items():
+            ok = (0, -signal.SIGTERM) if name.endswith("emulator") else (0,)
+            if code not in ok:
+                failures.append(f"{name} exited with code {code}")
+        return codes
 
 
 def sleep_until(t_unix_s: float) -> None:
@@ -267,6 +347,14 @@ class ChainClient:
                 return False
             time.sleep(period_s)
 
+    def core_listening(self) -> bool:
+        """True when fusion and recorder subscribe to the inputs, the button node to its line,
+        and the measurement node offers its service: data may start to flow."""
+        n = self.node
+        return (n.count_subscribers("/imu/data") >= 2 and n.count_subscribers("/rts/observation")
+                >= 2 and n.count_publishers("/fusion/status") >= 1 and self.button_connected()
+                and self.measure_client.service_is_ready())
+
     def button_connected(self) -> bool:
         """True when the button node subscribes to the sim line."""
         return self.button.get_subscription_count() > 0
@@ -311,21 +399,3 @@ class ChainClient:
         self._thread.join(timeout=5.0)
         self.node.destroy_node()
 
-
-def stop_chain(graph: Child, emus: Emulators, failures: list[str],
-               quiet_s: float = 1.5) -> int:
-    """Stop the emulators, let the data drain, then stop the graph; return the launcher's code.
-
-    Stopping the sources first keeps messages from arriving while the nodes shut down: an
-    rclpy executor that takes a message after the context ended raises ``RuntimeError`` in
-    ``take_message`` (seen in measurement_node, which then exits 1 and the launcher reports an
-    unclean shutdown). The drivers report the lost ports; that is expected here.
-    """
-    for name, code in emus.stop().items():
-        if code not in (0, -signal.SIGTERM):
-            failures.append(f"{name} exited with code {code}")
-    time.sleep(quiet_s)
-    code = stop_graph(graph)
-    if code != 0:
-        failures.append(f"smartpole-launch exited with code {code} (see {graph.output})")
-    return code

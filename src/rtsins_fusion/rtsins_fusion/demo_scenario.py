@@ -285,15 +285,15 @@ def demo_plan() -> DemoPlan:
 
 
 def short_plan() -> DemoPlan:
-    """The live-chain test: static start, one eight, a tilted hold for one point. 28.5 s."""
+    """The live-chain test: static start, one eight, a tilted hold for one point. 30.5 s."""
     scn = Scenario(duration_s=16.0, eights=((4.0, 12.0, 0.0),))
     segments = (
         Segment(1.5, G0, roll_gon=5.0, pitch_gon=-3.0),
         Segment(7.0, G0, roll_gon=5.0, pitch_gon=-3.0),
     )
-    plan = DemoPlan(scenario=scn, lead_s=4.0, segments=segments)
+    plan = DemoPlan(scenario=scn, lead_s=6.0, segments=segments)
     st = plan.segment_starts()
-    return DemoPlan(scenario=scn, lead_s=4.0, segments=segments,
+    return DemoPlan(scenario=scn, lead_s=6.0, segments=segments,
                     presses=(Press(st[1] + PRESS_AFTER_S, SHORT_PRESS_S, POINT, "T1"),))
 
 
