@@ -92,6 +92,9 @@ def main(argv: list[str] | None = None) -> int:
                 failures.append(f"cannot read the bag: {exc!r}")
         else:
             failures.append("no bag was recorded")
+        if ev.rejected_by_reason.get("callback_errors", "0") != "0":
+            failures.append(f"fusion_node callback errors: "
+                            f"{ev.rejected_by_reason['callback_errors']}")
         if ev.missing_points:
             failures.append(f"no static point for {', '.join(ev.missing_points)}")
         if with_path and ev.path_t_s.size < 10:
@@ -105,7 +108,7 @@ def main(argv: list[str] | None = None) -> int:
         except Exception as exc:
             failures.append(f"cannot write the PNG: {exc!r}")
     text = demo_report.report_text(ev, paths)
-    text += f"\nrun time {time.monotonic() - started:.0f} s"
+    text += f"\nreport: {run_dir / 'report.txt'}; run time {time.monotonic() - started:.0f} s"
     if failures:
         text += "\nFAILED:\n" + "\n".join(f"  - {f}" for f in failures)
     else:

@@ -322,6 +322,7 @@ def plot(ev: Evaluation, plan: DemoPlan, png: Path) -> Path:
     for p in plan.presses:
         ax.axvline(p.t_s, color="0.8", lw=0.8, zorder=0)
     ax.set_yscale("log")
+    ax.set_ylim(bottom=0.05)  # below that the height error's zero crossings only
     ax.set_xlabel("trajectory time [s]")
     ax.set_ylabel("tip error [mm]")
     ax.set_title("tip error against the truth (grey: presses)")
