@@ -207,11 +207,12 @@ def evaluate_bag(plan: DemoPlan, t0_unix_s: float, bag: Path, ev: Evaluation) ->
         for st in array.status:
             if st.name == "fusion_node: rejected inputs":
                 ev.rejected_by_reason = {kv.key: kv.value for kv in st.values}
+    # the epochs whose status says ready (status and tip share the epoch's stamp)
+    ready_ns = {_stamp_ns(m.header.stamp) for m in status if m.ready}
     tips = [(_stamp_s(m.header.stamp) - t0_unix_s, (m.point.x, m.point.y, m.point.z))
-            for _, m in topics["/fusion/tip"]]
+            for _, m in topics["/fusion/tip"] if _stamp_ns(m.header.stamp) in ready_ns]
     # after the end of the trajectory the emulators repeat their last sample: not the truth
-    tips = [tp for tp in tips
-            if math.isfinite(ev.ready_t_s) and ev.ready_t_s <= tp[0] <= plan.duration_s]
+    tips = [tp for tp in tips if tp[0] <= plan.duration_s]
     if tips:
         ev.track_t_s = np.array([tp[0] for tp in tips])
         ev.track_m = np.array([tp[1] for tp in tips])
@@ -221,6 +222,10 @@ def evaluate_bag(plan: DemoPlan, t0_unix_s: float, bag: Path, ev: Evaluation) ->
 
 def _stamp_s(stamp: Any) -> float:
     return stamp.sec + stamp.nanosec * 1e-9
+
+
+def _stamp_ns(stamp: Any) -> int:
+    return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
 
 
 def _mm(x: float) -> str:
