@@ -37,8 +37,10 @@ def _block_index(rows: slice, cols: slice) -> np.ndarray:
     return (r * N_STATES + c).reshape(-1)
 
 
-#: flat indices of the blocks of T the hot path writes: ATT x BG, VEL x BA, VEL x ATT
-_T_IDX = np.concatenate([_block_index(ATT, BG), _block_index(VEL, BA), _block_index(VEL, ATT)])
+#: flat indices of the entries of T the hot path writes: ATT x BG, VEL x BA, VEL x ATT blocks
+#: and the diagonal of POS x VEL
+_T_IDX = np.concatenate([_block_index(ATT, BG), _block_index(VEL, BA), _block_index(VEL, ATT),
+                         _block_index(POS, VEL)[::4]])
 
 
 @dataclass(frozen=True)
@@ -136,8 +138,7 @@ class BatchEKF:
         self._T = np.eye(N_STATES)
         self._T_flat = self._T.reshape(-1)
         self._TP = np.empty((N_STATES, N_STATES))
-        self._dt_cached = math.nan
-        self._qdt = self._q_diag * 0.0
+        self._TPT = np.empty((N_STATES, N_STATES))
 
     # nominal state: views into the buffer; assigning copies the values in
     @property
@@ -297,7 +298,7 @@ class BatchEKF:
         self._x[0, 0:18] = (n00, n01, n02, n10, n11, n12, n20, n21, n22, nvx, nvy, nvz,
                             rx + h * (vx + nvx), ry + h * (vy + nvy), rz + h * (vz + nvz),
                             wx, wy, wz)
-        # T = I + F dt (F-eq 5-7): -C dt twice, -[f_l]x dt, written with one call
+        # T = I + F dt (F-eq 5-7): -C dt twice, -[f_l]x dt, I dt, written with one call
         m00, m01, m02 = -dt * c00, -dt * c01, -dt * c02
         m10, m11, m12 = -dt * c10, -dt * c11, -dt * c12
         m20, m21, m22 = -dt * c20, -dt * c21, -dt * c22
@@ -305,17 +306,15 @@ class BatchEKF:
         T = self._T
         self._T_flat[_T_IDX] = (m00, m01, m02, m10, m11, m12, m20, m21, m22,
                                 m00, m01, m02, m10, m11, m12, m20, m21, m22,
-                                0.0, az, -ay, -az, 0.0, ax, ay, -ax, 0.0)
-        if dt != self._dt_cached:
-            T[POS, VEL] = dt * np.eye(3)
-            self._qdt = self._q_diag * dt
-            self._dt_cached = dt
+                                0.0, az, -ay, -az, 0.0, ax, ay, -ax, 0.0,
+                                dt, dt, dt)
+        # P <- sym(T P T^T) + Q dt through preallocated buffers (no per-sample arrays)
         P = self._p_one()  # the diagonal view below needs it contiguous
         np.matmul(T, P, out=self._TP)
-        np.matmul(self._TP, T.T, out=P)
-        P += P.T  # numpy buffers the overlapping transpose
+        np.matmul(self._TP, T.T, out=self._TPT)
+        np.add(self._TPT, self._TPT.T, out=P)
         P *= 0.5
-        P.ravel()[:: N_STATES + 1] += self._qdt
+        P.ravel()[:: N_STATES + 1] += self._q_diag * dt
         self.t_s += dt
 
     # ------------------------------------------------------------------ update

@@ -135,33 +135,32 @@ def matrix_to_euler(C: np.ndarray) -> np.ndarray:
     return np.stack([roll, pitch, yaw], axis=-1)
 
 
+def _shepperd(m: list[float]) -> tuple[float, float, float, float]:
+    """Quaternion (w, x, y, z), w >= 0, of a row-major 3x3 rotation in plain floats."""
+    m00, m01, m02, m10, m11, m12, m20, m21, m22 = m
+    tr = m00 + m11 + m22
+    cands = (tr, m00, m11, m22)
+    k = max(range(4), key=cands.__getitem__)  # the first largest, as argmax
+    if k == 0:
+        s = 2.0 * math.sqrt(1.0 + tr)
+        q = (0.25 * s, (m21 - m12) / s, (m02 - m20) / s, (m10 - m01) / s)
+    elif k == 1:
+        s = 2.0 * math.sqrt(1.0 + m00 - m11 - m22)
+        q = ((m21 - m12) / s, 0.25 * s, (m01 + m10) / s, (m02 + m20) / s)
+    elif k == 2:
+        s = 2.0 * math.sqrt(1.0 + m11 - m00 - m22)
+        q = ((m02 - m20) / s, (m01 + m10) / s, 0.25 * s, (m12 + m21) / s)
+    else:
+        s = 2.0 * math.sqrt(1.0 + m22 - m00 - m11)
+        q = ((m10 - m01) / s, (m02 + m20) / s, (m12 + m21) / s, 0.25 * s)
+    return q if q[0] >= 0.0 else (-q[0], -q[1], -q[2], -q[3])
+
+
 def matrix_to_quaternion(C: np.ndarray) -> np.ndarray:
     """Unit quaternion (w, x, y, z), w >= 0, of a rotation matrix (Shepperd's method)."""
     C = np.asarray(C, dtype=float)
-    flat = C.reshape(-1, 3, 3)
-    out = np.empty((flat.shape[0], 4))
-    for i, m in enumerate(flat):
-        tr = m[0, 0] + m[1, 1] + m[2, 2]
-        cands = (tr, m[0, 0], m[1, 1], m[2, 2])
-        k = int(np.argmax(cands))
-        if k == 0:
-            s = 2.0 * math.sqrt(1.0 + tr)
-            q = (0.25 * s, (m[2, 1] - m[1, 2]) / s, (m[0, 2] - m[2, 0]) / s,
-                 (m[1, 0] - m[0, 1]) / s)
-        elif k == 1:
-            s = 2.0 * math.sqrt(1.0 + m[0, 0] - m[1, 1] - m[2, 2])
-            q = ((m[2, 1] - m[1, 2]) / s, 0.25 * s, (m[0, 1] + m[1, 0]) / s,
-                 (m[0, 2] + m[2, 0]) / s)
-        elif k == 2:
-            s = 2.0 * math.sqrt(1.0 + m[1, 1] - m[0, 0] - m[2, 2])
-            q = ((m[0, 2] - m[2, 0]) / s, (m[0, 1] + m[1, 0]) / s, 0.25 * s,
-                 (m[1, 2] + m[2, 1]) / s)
-        else:
-            s = 2.0 * math.sqrt(1.0 + m[2, 2] - m[0, 0] - m[1, 1])
-            q = ((m[1, 0] - m[0, 1]) / s, (m[0, 2] + m[2, 0]) / s, (m[1, 2] + m[2, 1]) / s,
-                 0.25 * s)
-        qa = np.array(q)
-        out[i] = qa if qa[0] >= 0.0 else -qa
+    flat = C.reshape(-1, 9).tolist()
+    out = np.array([_shepperd(m) for m in flat]).reshape(-1, 4)
     return out.reshape(*C.shape[:-2], 4)
 
 

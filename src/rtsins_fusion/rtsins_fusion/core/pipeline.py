@@ -23,7 +23,7 @@ from rtsins_fusion.core.config import FusionConfig
 from rtsins_fusion.core.filter import BatchEKF, FilterInputError
 from rtsins_fusion.core.frames import matrix_to_quaternion
 from rtsins_fusion.core.testing import EpochResult, bias_test, levels_for, tested_update
-from rtsins_fusion.core.tip import tilt_angle, tip_point
+from rtsins_fusion.core.tip import pole_axis, tilt_angle_one, tip_point_one
 from rtsins_fusion.core.types import FusionOutput, ImuSample, RtsObservation, UpdateReport
 
 _NAN3 = np.full(3, math.nan)
@@ -159,18 +159,22 @@ class FusionPipeline:
         self._last_output_s = -math.inf
         self.alignment_time_s: float | None = None
         self.phase = "waiting"
+        self._tip_b = c.tip_vector
+        self._pole_axis_b = pole_axis(c.lever_arm, c.tip_vector)
 
     # ------------------------------------------------------------------ public API
     def add_imu(self, sample: ImuSample) -> list[FusionOutput]:
         """Queue an IMU sample; returns the outputs that became due."""
         g = np.asarray(sample.gyro_rad_s, dtype=float)
         a = np.asarray(sample.accel_m_s2, dtype=float)
-        if (g.shape != (3,) or a.shape != (3,) or not math.isfinite(sample.t_s)
-                or not np.all(np.isfinite(g)) or not np.all(np.isfinite(a))):
+        t_s = float(sample.t_s)
+        # seven plain floats: one pass is cheaper than two array reductions
+        if (g.shape != (3,) or a.shape != (3,)
+                or not all(map(math.isfinite, [t_s, *g.tolist(), *a.tolist()]))):
             self.rejected["imu_nonfinite"] += 1
             return []
-        self._newest_imu_s = max(self._newest_imu_s, float(sample.t_s))
-        return self._push(float(sample.t_s), 0, ImuSample(float(sample.t_s), g, a), "imu")
+        self._newest_imu_s = max(self._newest_imu_s, t_s)
+        return self._push(t_s, 0, ImuSample(t_s, g, a), "imu")
 
     def add_rts(self, ob: RtsObservation) -> list[FusionOutput]:
         """Queue an RTS observation; returns the outputs that became due."""
@@ -388,23 +392,22 @@ class FusionPipeline:
         i = 0
         if self._bank_logw is not None:
             i = int(np.argmax(self._bank_logw))
-        c = self.config
-        C = ekf.C[i : i + 1]
-        tip, tip_cov = tip_point(C, ekf.r[i : i + 1], ekf.P[i : i + 1], c.tip_vector)
-        ready = self.phase in ("tracking", "coasting")
+        # one member's state (the best hypothesis while aligning), single-filter helpers
+        C, r, P = ekf.C[i], ekf.r[i], ekf.P[i]
+        tip, tip_cov = tip_point_one(C, r, P, self._tip_b)
         return FusionOutput(
             t_s=t_s,
             phase=self.phase,
-            ready=ready,
-            position_m=ekf.r[i].copy(),
+            ready=self.phase in ("tracking", "coasting"),
+            position_m=r.copy(),
             velocity_m_s=ekf.v[i].copy(),
-            quaternion_wxyz=matrix_to_quaternion(C[0]),
-            covariance=ekf.P[i].copy(),
-            tip_m=tip[0],
-            tip_covariance_m2=tip_cov[0],
-            tilt_rad=float(tilt_angle(C, c.lever_arm, c.tip_vector)[0]),
+            quaternion_wxyz=matrix_to_quaternion(C),
+            covariance=P.copy(),
+            tip_m=tip,
+            tip_covariance_m2=tip_cov,
+            tilt_rad=tilt_angle_one(C, self._pole_axis_b),
             update=report,
-            yaw_sd_rad=math.sqrt(ekf.P[i, 2, 2]),
+            yaw_sd_rad=math.sqrt(P[2, 2]),
         )
 
     def levels(self, n_obs: int = 3):

@@ -6,6 +6,8 @@ frame of F-eq C15 the prism-tip vector is ``l_bv - l_ba = C_p^b [0, 0, l_p]``.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from rtsins_fusion.core.filter import ATT, N_STATES, POS
@@ -58,6 +60,35 @@ def tip_point(
     J[:, :, POS] = np.eye(3)
     cov = J @ P @ J.transpose(0, 2, 1)
     return r + lever_l, 0.5 * (cov + cov.transpose(0, 2, 1))
+
+
+def tip_point_one(
+    C: np.ndarray, r: np.ndarray, P: np.ndarray, tip_vector_m: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`tip_point` of one filter: C (3, 3), r (3,), P (15, 15) (F-eq C16).
+
+    ``J = [-[C l_bv]x, 0, I, 0, 0]`` is written directly; returns the tip (3,) and its
+    covariance ``J P J^T`` (3, 3), symmetrised.
+    """
+    lever_l = C @ tip_vector_m
+    u0, u1, u2 = lever_l.tolist()
+    J = np.zeros((3, N_STATES))
+    J[:, ATT] = ((0.0, u2, -u1), (-u2, 0.0, u0), (u1, -u0, 0.0))  # -[u]x
+    J[:, POS] = np.eye(3)
+    cov = J @ P @ J.T
+    return r + lever_l, 0.5 * (cov + cov.T)
+
+
+def tilt_angle_one(C: np.ndarray, pole_axis_b: np.ndarray) -> float:
+    """:func:`tilt_angle` of one attitude C (3, 3) for a unit pole axis in the body frame."""
+    z = float(C[2] @ pole_axis_b)  # l-frame z of the axis
+    return math.acos(min(1.0, max(-1.0, z)))
+
+
+def pole_axis(lever_arm_m: np.ndarray, tip_vector_m: np.ndarray) -> np.ndarray:
+    """Unit vector prism -> tip in the body frame (the axis of :func:`tilt_angle`)."""
+    axis_b = np.asarray(tip_vector_m, dtype=float) - np.asarray(lever_arm_m, dtype=float)
+    return axis_b / np.linalg.norm(axis_b)
 
 
 def tilt_angle(C: np.ndarray, lever_arm_m: np.ndarray, tip_vector_m: np.ndarray) -> np.ndarray:
