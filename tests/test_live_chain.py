@@ -42,8 +42,10 @@ def chain(tmp_path_factory: pytest.TempPathFactory) -> Iterator[dict]:
     plan = demo_scenario.short_plan()
     inputs = demo_scenario.write_emulator_inputs(plan, run_dir / "inputs")
     env = choose_domain()  # the session's domain from the root conftest.py
-    rclpy.init()
-    client = ChainClient("live_chain_test")
+    # a context of its own: other modules' fixtures may hold the global one
+    context = rclpy.Context()
+    rclpy.init(context=context, domain_id=int(env["ROS_DOMAIN_ID"]))
+    client = ChainClient("live_chain_test", context)
     chain = Chain(run_dir, env)
     failures: list[str] = []
     try:
@@ -56,7 +58,7 @@ def chain(tmp_path_factory: pytest.TempPathFactory) -> Iterator[dict]:
         snapshot = client.snapshot()
     finally:
         client.close()
-        rclpy.shutdown()
+        rclpy.shutdown(context=context)
         codes = chain.stop(failures)
     yield {"plan": plan, "t0": t0, "run_dir": run_dir, "response": response,
            "snapshot": snapshot, "codes": codes, "failures": failures}

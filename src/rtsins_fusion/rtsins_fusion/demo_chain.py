@@ -270,6 +270,8 @@ class ChainClient:
     ----------
     name : str
         Node name.
+    context : rclpy.Context, optional
+        An initialised context of its own (default: rclpy's global one).
 
     Notes
     -----
@@ -277,7 +279,7 @@ class ChainClient:
     spins in a background thread; the collected messages are guarded by a lock.
     """
 
-    def __init__(self, name: str = "smartpole_demo") -> None:
+    def __init__(self, name: str = "smartpole_demo", context: Any = None) -> None:
         from nav_msgs.msg import Path as PathMsg
         from rclpy.executors import SingleThreadedExecutor
         from rclpy.node import Node
@@ -287,7 +289,7 @@ class ChainClient:
         from rtsins_msgs.msg import FilterStatus, MeasuredPoint
         from rtsins_msgs.srv import MeasurePoint, SetPath
 
-        self.node = Node(name)
+        self.node = Node(name, context=context)
         self._lock = threading.Lock()
         self.status: Any = None
         self.status_count = 0
@@ -310,7 +312,7 @@ class ChainClient:
         self.measure_client = self.node.create_client(MeasurePoint, "/measurement/measure_point")
         self.path_client = self.node.create_client(SetPath, "/measurement/set_path")
         self._srv_types = {"measure": MeasurePoint, "path": SetPath}
-        self.executor = SingleThreadedExecutor()
+        self.executor = SingleThreadedExecutor(context=context)
         self.executor.add_node(self.node)
         self._thread = threading.Thread(target=self._spin, daemon=True)
         self._thread.start()
