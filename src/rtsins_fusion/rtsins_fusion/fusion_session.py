@@ -16,7 +16,7 @@ from typing import Any
 
 from rtsins_fusion.core.config import FusionConfig
 from rtsins_fusion.core.pipeline import FusionPipeline
-from rtsins_fusion.core.types import FusionOutput
+from rtsins_fusion.core.types import FusionOutput, ImuSample, RtsObservation
 from rtsins_fusion.nodes.conversions import (
     InputRejectedError,
     StatusCounters,
@@ -30,6 +30,7 @@ OBSERVATION_REASONS = ("rts_observation_removed", "rts_epoch_rejected")
 EXPECTED_REASONS = ("rts_before_alignment", "rts_no_distance_for_alignment")
 # reasons that report an event while the input itself was used
 EVENT_REASONS = ("imu_gap", "realign_after_rts_outage")
+_NOT_BAD = frozenset(OBSERVATION_REASONS + EXPECTED_REASONS + EVENT_REASONS)
 
 
 class FusionSession:
@@ -62,21 +63,44 @@ class FusionSession:
 
     def add_imu_msg(self, msg: Any) -> list[FusionOutput]:
         """Convert and queue one ``sensor_msgs/Imu``; return the outputs that became due."""
+        try:
+            sample = imu_from_msg(msg)
+        except Exception:
+            self.received["imu"] += 1  # received, then refused: the caller counts the error
+            raise
+        return self.add_imu(sample)
+
+    def add_imu(self, sample: ImuSample) -> list[FusionOutput]:
+        """Queue one IMU sample already converted to the core's frame (FRD).
+
+        The input of :meth:`add_imu_msg` after :func:`~rtsins_fusion.nodes.conversions.
+        imu_from_msg`; offline processing decodes a bag's samples in bulk and comes in here
+        with the same values. The pipeline validates (and counts) bad samples.
+        """
         self.received["imu"] += 1
-        sample = imu_from_msg(msg)
         self.last_stamp_s["imu"] = sample.t_s
-        return self._watch(self.pipeline.add_imu(sample))
+        outputs = self.pipeline.add_imu(sample)
+        return self._watch(outputs) if outputs else outputs
 
     def add_rts_msg(self, msg: Any) -> list[FusionOutput]:
         """Convert and queue one ``rtsins_msgs/RtsObservation``; return the due outputs."""
-        self.received["rts"] += 1
         try:
             ob = rts_from_msg(msg)
         except InputRejectedError as exc:
+            self.received["rts"] += 1
             self.boundary_rejected[exc.reason] += 1
             return []
+        except Exception:
+            self.received["rts"] += 1
+            raise
+        return self.add_rts(ob)
+
+    def add_rts(self, ob: RtsObservation) -> list[FusionOutput]:
+        """Queue one RTS observation already converted (see :meth:`add_rts_msg`)."""
+        self.received["rts"] += 1
         self.last_stamp_s["rts"] = ob.t_s
-        return self._watch(self.pipeline.add_rts(ob))
+        outputs = self.pipeline.add_rts(ob)
+        return self._watch(outputs) if outputs else outputs
 
     def flush(self) -> list[FusionOutput]:
         """Process everything still buffered (end of a bag)."""
@@ -124,11 +148,15 @@ class FusionSession:
 
     def counters(self) -> StatusCounters:
         """Counters for FilterStatus."""
-        rejected = self.rejected()
-        observations = sum(rejected.get(k, 0) for k in OBSERVATION_REASONS)
-        dropped = self.bad_inputs()
-        inputs = sum(dropped.values())
-        imu_rejected = sum(v for k, v in dropped.items() if k.startswith("imu_"))
+        # once per output: one merged count, no sorted copies (same numbers as bad_inputs())
+        rejected = self.boundary_rejected + self._earlier_rejected + self.pipeline.rejected
+        observations = sum(rejected[k] for k in OBSERVATION_REASONS)
+        inputs = imu_rejected = 0
+        for k, v in rejected.items():
+            if k not in _NOT_BAD:
+                inputs += v
+                if k.startswith("imu_"):
+                    imu_rejected += v
         return StatusCounters(
             imu_samples=self.received["imu"] - imu_rejected,
             updates=self._earlier_updates + int(self.pipeline.accepted.get("rts", 0)),

@@ -23,6 +23,7 @@ import math
 import sys
 import time
 from dataclasses import dataclass, field
+from itertools import islice
 from pathlib import Path
 from typing import Any
 
@@ -33,10 +34,10 @@ from sensor_msgs.msg import Imu
 from tqdm import tqdm
 
 from rtsins_fusion import fusion_parameters
-from rtsins_fusion.bagio.from_rclpy import to_rosbags
+from rtsins_fusion.bagio.cdr import decode_imu_records
 from rtsins_fusion.bagio.typestore import smartpole_typestore
-from rtsins_fusion.core.frames import l_to_enu
-from rtsins_fusion.core.types import FusionOutput
+from rtsins_fusion.core.frames import FLIP_YZ, l_to_enu
+from rtsins_fusion.core.types import FusionOutput, ImuSample
 from rtsins_fusion.fusion_session import FusionSession
 from rtsins_fusion.graph_profile import resolve_file
 from rtsins_fusion.graph_topics import (
@@ -46,10 +47,12 @@ from rtsins_fusion.graph_topics import (
     TIP_TOPIC,
     TOPIC_TYPES,
 )
-from rtsins_fusion.nodes.conversions import quaternion_enu_flu_xyzw, s_to_ns
-from rtsins_fusion.nodes.output_messages import has_pose, output_messages
+from rtsins_fusion.nodes.conversions import StatusCounters, quaternion_enu_flu_xyzw, s_to_ns
+from rtsins_fusion.nodes.output_messages import has_pose, output_records
 from rtsins_msgs.msg import RtsObservation
 
+#: Messages read, decoded and processed at a time (bulk decoding with bounded memory).
+BLOCK_MESSAGES = 8192
 DEFAULT_PARAMS = "pkg://rtsins_fusion/config/fusion.yaml"
 OUTPUT_TOPICS = (ODOMETRY_TOPIC, TIP_TOPIC, TIP_COVARIANCE_TOPIC, STATUS_TOPIC)
 CSV_COLUMNS = (
@@ -159,6 +162,7 @@ def process_bag(
         print(f"smartpole-offline: WARNING: {text}", file=sys.stderr, flush=True)
     total = sum(c.msgcount for c in conns)
     result.bag_duration_s = reader.duration * 1e-9 if reader.message_count else 0.0
+    imu_ids = {c.id for c in conns if c.topic == settings["imu_topic"]}
     started = time.perf_counter()
     with Writer(out_bag, version=9, storage_plugin=StoragePlugin.MCAP) as writer, \
             (out_dir / "fusion.csv").open("w", newline="") as fh:
@@ -166,31 +170,20 @@ def process_bag(
                      for t in OUTPUT_TOPICS}
         table = csv.writer(fh)
         table.writerow(CSV_COLUMNS)
-
-        def emit(outputs: list[FusionOutput]) -> None:
-            counters = session.counters()
-            for out in outputs:
-                for topic, msg in output_messages(out, settings, config.model,
-                                                  counters).items():
-                    data = store.serialize_cdr(to_rosbags(msg, store), TOPIC_TYPES[topic])
-                    writer.write(out_conns[topic], s_to_ns(out.t_s), data)
-                table.writerow(csv_row(out))
-                if result.ready_at_s is None and out.ready:
-                    result.ready_at_s = out.t_s
-                result.outputs += 1
-
         bar = tqdm(total=total, unit="msg", disable=not progress, file=sys.stderr,
                    desc=f"fusion {bag.name}")
-        for conn, _t_ns, raw in reader.messages(connections=conns):
-            bar.update()
-            msg_type, add = handlers[conn.topic]
-            try:
-                msg = deserialize_message(bytes(raw), msg_type)
-            except Exception:  # a corrupt record: counted, the rest of the bag goes on
-                result.undecodable += 1
-                continue
-            emit(add(msg))
-        emit(session.flush())
+        messages = reader.messages(connections=conns)
+        while True:
+            # a block of the bag at a time: bulk decoding, bounded memory
+            block = list(islice(messages, BLOCK_MESSAGES))
+            if not block:
+                break
+            batches = _process_block(block, imu_ids, session, result)
+            _write_outputs(batches, settings, config.model, writer, out_conns, table, result)
+            bar.update(len(block))
+        flushed = session.flush()
+        _write_outputs([(flushed, session.counters())], settings, config.model, writer,
+                       out_conns, table, result)
         bar.close()
     reader.close()
     result.wall_s = time.perf_counter() - started
@@ -199,6 +192,71 @@ def process_bag(
     if result.undecodable:
         result.rejected["undecodable"] = result.undecodable
     return result
+
+
+def _process_block(
+    block: list[tuple[Any, int, bytes]],
+    imu_ids: set[int],
+    session: FusionSession,
+    result: OfflineResult,
+) -> list[tuple[list[FusionOutput], StatusCounters]]:
+    """Feed one block of bag messages (log-time order) to the session.
+
+    The IMU records are decoded in bulk (:func:`decode_imu_records`) into the core inputs
+    :func:`imu_from_msg` would make of them (bit-identical, tested); a record of another
+    layout goes through the full deserializer, and one that fails it is counted as
+    undecodable. Returns the outputs with the counters at the time they became due.
+    """
+    is_imu = [conn.id in imu_ids for conn, _, _ in block]
+    records = decode_imu_records([raw for (_, _, raw), imu in zip(block, is_imu, strict=True)
+                                  if imu])
+    t_s = (records.stamp_ns / 1e9).tolist()  # int -> float, then / 1e9: as stamp_to_s
+    gyro = list(records.gyro_flu * FLIP_YZ)  # FLU -> FRD: as flu_to_frd
+    accel = list(records.accel_flu * FLIP_YZ)
+    ok = records.ok.tolist()
+    batches: list[tuple[list[FusionOutput], StatusCounters]] = []
+    add_imu = session.add_imu
+    k = 0
+    for (_, _, raw), imu in zip(block, is_imu, strict=True):
+        if imu and ok[k]:
+            outputs = add_imu(ImuSample(t_s[k], gyro[k], accel[k]))
+        else:
+            msg_type, add = ((Imu, session.add_imu_msg) if imu
+                             else (RtsObservation, session.add_rts_msg))
+            try:
+                msg = deserialize_message(bytes(raw), msg_type)
+            except Exception:  # a corrupt record: counted, the rest of the bag goes on
+                result.undecodable += 1
+                msg = None
+            outputs = add(msg) if msg is not None else []
+        k += imu
+        if outputs:
+            batches.append((outputs, session.counters()))
+    return batches
+
+
+def _write_outputs(
+    batches: list[tuple[list[FusionOutput], StatusCounters]],
+    settings: dict[str, Any],
+    model: str,
+    writer: Writer,
+    out_conns: dict[str, Any],
+    table: Any,
+    result: OfflineResult,
+) -> None:
+    """Write the outputs to the bag (serialized directly) and their CSV rows (one call)."""
+    rows = []
+    write = writer.write
+    for outputs, counters in batches:
+        for out in outputs:
+            t_ns = s_to_ns(out.t_s)
+            for topic, data in output_records(out, settings, model, counters).items():
+                write(out_conns[topic], t_ns, data)
+            rows.append(csv_row(out))
+            if result.ready_at_s is None and out.ready:
+                result.ready_at_s = out.t_s
+    result.outputs += len(rows)
+    table.writerows(rows)
 
 
 def load_params(path: str | None) -> dict[str, Any]:
