@@ -24,6 +24,7 @@ from collections import Counter
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.duration import Duration
+from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import Joy
@@ -31,7 +32,7 @@ from sensor_msgs.msg import Joy
 from rtsins_fusion.button.button_logic import Press, PressClassifier, PressConfig, PressKind
 from rtsins_fusion.button.gpiod_line import GpiodButtonLine
 from rtsins_fusion.graph_topics import BUTTON_TOPIC, DIAGNOSTICS_TOPIC
-from rtsins_fusion.nodes.single_threaded_runner import run_single_threaded
+from rtsins_fusion.nodes.node_runner import run_node
 from rtsins_msgs.msg import ButtonEvent
 
 BACKENDS = ("gpiod", "sim")
@@ -180,7 +181,7 @@ class ButtonNode(Node):
 
 def main(args: list[str] | None = None) -> int:
     """Run the button node until Ctrl-C or SIGTERM."""
-    return run_single_threaded(ButtonNode, args)
+    return run_node(ButtonNode, args, executor_factory=SingleThreadedExecutor)
 
 
 if __name__ == "__main__":

@@ -24,6 +24,7 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseStamped, PoseWithCovarianceStamped
 from nav_msgs.msg import Path
 from rclpy.callback_groups import ReentrantCallbackGroup
+from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 from rclpy.task import Future
@@ -44,7 +45,7 @@ from rtsins_fusion.measurement.tip_sample import (
     sample_problem,
 )
 from rtsins_fusion.nodes.conversions import s_to_ns, set_stamp, stamp_to_s
-from rtsins_fusion.nodes.single_threaded_runner import run_single_threaded
+from rtsins_fusion.nodes.node_runner import run_node
 from rtsins_msgs.msg import ButtonEvent, FilterStatus, MeasuredPoint
 from rtsins_msgs.srv import MeasurePoint, SetPath
 
@@ -381,7 +382,7 @@ def make_node() -> MeasurementNode:
 
 def main(args: list[str] | None = None) -> int:
     """Run the measurement node until Ctrl-C or SIGTERM."""
-    return run_single_threaded(make_node, args)
+    return run_node(make_node, args, executor_factory=SingleThreadedExecutor)
 
 
 if __name__ == "__main__":

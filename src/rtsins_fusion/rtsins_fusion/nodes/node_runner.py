@@ -47,7 +47,11 @@ def make_executor() -> Executor:
     return EventsExecutor()
 
 
-def run_node(make_node: Callable[[], Node], args: list[str] | None = None) -> int:
+def run_node(
+    make_node: Callable[[], Node],
+    args: list[str] | None = None,
+    executor_factory: Callable[[], Executor] = make_executor,
+) -> int:
     """Create a node, spin it, and on Ctrl-C/SIGTERM call its ``close()`` (if any), then exit.
 
     ``close()`` runs while the context is still valid, so it may still log and publish.
@@ -58,6 +62,11 @@ def run_node(make_node: Callable[[], Node], args: list[str] | None = None) -> in
         Builds the node (after ``rclpy.init``).
     args : list of str, optional
         Command line (default ``sys.argv``), ROS arguments included.
+    executor_factory : callable, optional
+        Builds the executor. The default keeps the fusion's 400 Hz input order; the button and
+        measurement nodes pass ``SingleThreadedExecutor``: their coroutine point service must
+        resume while subscriptions keep being served, which the classic executor does reliably
+        (under the EventsExecutor their graph tests lost button input and stalled the service).
 
     Returns
     -------
@@ -82,7 +91,7 @@ def run_node(make_node: Callable[[], Node], args: list[str] | None = None) -> in
             print(f"error: {exc}", file=sys.stderr, flush=True)
             code = 1
         if node is not None:
-            executor = make_executor()
+            executor = executor_factory()
             executor.add_node(node)
             while not stop.is_set() and node.context.ok():
                 executor.spin_once(timeout_sec=0.1)
