@@ -12,9 +12,10 @@ import pytest
 
 from rtsins_fusion.core import observations as obs
 from rtsins_fusion.core import testing as tst
-from rtsins_fusion.core.frames import exp_so3, matrix_to_quaternion, quaternion_to_matrix
+from rtsins_fusion.core.frames import exp_so3, matrix_to_quaternion, quaternion_to_matrix, skew
 from rtsins_fusion.core.pipeline import rts_update
 from rtsins_fusion.core.simulation import Scenario, default_p0, init_from_truth, truth_at
+from rtsins_fusion.core.strapdown import mechanize
 from rtsins_fusion.core.tip import pole_axis, tilt_angle, tilt_angle_one, tip_point, tip_point_one
 
 TOL = 1e-12
@@ -140,3 +141,29 @@ def test_quaternion_of_every_branch():
     assert q.shape == (4, 4) and np.all(q[:, 0] >= 0.0)
     np.testing.assert_allclose(quaternion_to_matrix(q), C, atol=1e-12)
     assert matrix_to_quaternion(C[0]).shape == (4,)
+
+
+@pytest.mark.parametrize("earth_rate", [False, True])
+def test_batched_covariance_is_t_p_t_plus_q(earth_rate):
+    # T = I + F dt built here from F-eq 5-6 entry by entry, against the filter's dense one
+    one, batch, _, rng = _pair()
+    w = np.array([3e-5, -1e-5, 6e-5]) if earth_rate else None
+    batch.omega_ie_l = w
+    g, a, dt = rng.normal(size=3) * 0.3, np.array([0.2, -0.1, -9.8]), 0.0025
+    C0, P0 = batch.C[0].copy(), batch.P[0].copy()
+    f_l = mechanize(batch.C, batch.v, batch.r, g - batch.bg, a - batch.ba, dt, batch.g_l, w)[3]
+    batch.predict(g, a, dt)
+    F = np.zeros((15, 15))
+    F[0:3, 12:15] = -C0
+    F[3:6, 0:3] = -skew(f_l[0])
+    F[3:6, 9:12] = -C0
+    F[6:9, 3:6] = np.eye(3)
+    if earth_rate:
+        F[0:3, 0:3] = -skew(w)
+        F[3:6, 3:6] = -2.0 * skew(w)
+    T = np.eye(15) + F * dt
+    expected = T @ P0 @ T.T + np.diag(batch.noise.q_diag() * dt)
+    np.testing.assert_allclose(batch.P[0], expected, rtol=1e-12, atol=1e-20)
+    if not earth_rate:
+        one.predict(g, a, dt)
+        np.testing.assert_allclose(one.P[0], expected, rtol=1e-12, atol=1e-20)

@@ -30,6 +30,7 @@ from rtsins_fusion.core.strapdown import mechanize
 N_STATES = 15
 ATT, VEL, POS, BA, BG = slice(0, 3), slice(3, 6), slice(6, 9), slice(9, 12), slice(12, 15)
 _EYE15 = np.eye(N_STATES)
+_EYE3 = np.eye(3)
 
 
 def _block_index(rows: slice, cols: slice) -> np.ndarray:
@@ -139,6 +140,7 @@ class BatchEKF:
         self._T_flat = self._T.reshape(-1)
         self._TP = np.empty((N_STATES, N_STATES))
         self._TPT = np.empty((N_STATES, N_STATES))
+        self._T_batch: np.ndarray | None = None  # the batched path's T, made when first used
 
     # nominal state: views into the buffer; assigning copies the values in
     @property
@@ -211,17 +213,24 @@ class BatchEKF:
         return out
 
     # ------------------------------------------------------------------ prediction
-    def _apply_t(self, M: np.ndarray, C: np.ndarray, f_skew: np.ndarray, dt: float) -> np.ndarray:
-        """``T @ M`` for ``T = I + F dt`` (F-eq 5-7) using the block sparsity of F."""
-        out = M.copy()
-        out[:, ATT] -= dt * (C @ M[:, BG])
-        out[:, VEL] -= dt * (f_skew @ M[:, ATT] + C @ M[:, BA])
-        out[:, POS] += dt * M[:, VEL]
+    def _transition(self, C: np.ndarray, f_l: np.ndarray, dt: float) -> np.ndarray:
+        """``T = I + F dt`` per member (F-eq 5-7), written into a preallocated (N, 15, 15).
+
+        Dense: one batched ``T P T^T`` costs fewer calls than applying the blocks one by one.
+        """
+        if self._T_batch is None:
+            self._T_batch = np.broadcast_to(_EYE15, (self.n, N_STATES, N_STATES)).copy()
+        T = self._T_batch
+        m_c = -dt * C
+        T[:, ATT, BG] = m_c
+        T[:, VEL, BA] = m_c
+        T[:, VEL, ATT] = -dt * skew(f_l)
+        T[:, POS, VEL] = dt * _EYE3
         if self.omega_ie_l is not None:
             w = skew(self.omega_ie_l)
-            out[:, ATT] -= dt * (w @ M[:, ATT])
-            out[:, VEL] -= 2.0 * dt * (w @ M[:, VEL])
-        return out
+            T[:, ATT, ATT] = _EYE3 - dt * w
+            T[:, VEL, VEL] = _EYE3 - 2.0 * dt * w
+        return T
 
     def predict(self, gyro_rad_s: np.ndarray, accel_m_s2: np.ndarray, dt_s: float) -> None:
         """Propagate state and covariance over ``dt_s`` with one IMU sample (F-eq 2, 7, A3).
@@ -249,20 +258,22 @@ class BatchEKF:
                 raise FilterInputError("IMU sample is not finite")
             self._predict_one(g, a, dt_s)
             return
-        gyro = np.broadcast_to(np.asarray(gyro_rad_s, dtype=float), (self.n, 3))
-        accel = np.broadcast_to(np.asarray(accel_m_s2, dtype=float), (self.n, 3))
+        gyro = np.asarray(gyro_rad_s, dtype=float)
+        accel = np.asarray(accel_m_s2, dtype=float)
         if not (np.isfinite(gyro).all() and np.isfinite(accel).all()):
             raise FilterInputError("IMU sample is not finite")
-        omega = gyro - self.bg
+        omega = gyro - self.bg  # (N, 3) from a (3,) or (N, 3) sample
         f_b = accel - self.ba
         C0 = self.C.copy()  # a view of the buffer would change with the assignment below
-        self.C, self.v, self.r, f_l = mechanize(
-            C0, self.v, self.r, omega, f_b, dt_s, self.g_l, self.omega_ie_l
-        )
-        self.omega_b = omega
-        f_skew = skew(f_l)
-        TP = self._apply_t(self.P, C0, f_skew, dt_s)
-        P = self._apply_t(TP.transpose(0, 2, 1), C0, f_skew, dt_s)
+        C, v, r, f_l = mechanize(C0, self.v, self.r, omega, f_b, dt_s, self.g_l,
+                                 self.omega_ie_l)
+        x = self._x  # [C | v | r | omega_b] written in place, as the setters would
+        x[:, 0:9] = C.reshape(-1, 9)
+        x[:, 9:12] = v
+        x[:, 12:15] = r
+        x[:, 15:18] = omega
+        T = self._transition(C0, f_l, dt_s)
+        P = T @ self.P @ T.transpose(0, 2, 1)
         P = 0.5 * (P + P.transpose(0, 2, 1))
         P[:, self._diag, self._diag] += self._q_diag * dt_s
         self.P = P

@@ -57,8 +57,7 @@ def exp_so3(phi: np.ndarray) -> np.ndarray:
     a = np.where(small, 1.0 - theta2 / 6.0, np.sin(safe) / safe)
     b = np.where(small, 0.5 - theta2 / 24.0, (1.0 - np.cos(safe)) / (safe * safe))
     k = skew(phi)
-    eye = np.broadcast_to(np.eye(3), k.shape)
-    return eye + a[..., None, None] * k + b[..., None, None] * (k @ k)
+    return np.eye(3) + a[..., None, None] * k + b[..., None, None] * (k @ k)
 
 
 def log_so3(C: np.ndarray) -> np.ndarray:
