@@ -14,7 +14,10 @@ error is fed back into the nominal state and reset to zero (closed loop); the Jo
 an explicit symmetrisation keep ``P`` symmetric positive definite.
 
 Everything carries a leading run axis N: one filter is N = 1, a Monte Carlo or a bank of yaw
-hypotheses is N > 1, and both run the same arithmetic.
+hypotheses is N > 1, and both run the same equations. A single filter (the tracking hot path)
+takes its own code: prediction in plain floats with ``T P T^T`` through preallocated buffers,
+the update on 2-D arrays (:meth:`BatchEKF.correct_one`); the batched path builds a dense
+``T`` per member into a preallocated buffer. Both agree to rounding (test_core_fast_paths).
 """
 
 from __future__ import annotations
