@@ -201,6 +201,10 @@ def evaluate_bag(plan: DemoPlan, t0_unix_s: float, bag: Path, ev: Evaluation) ->
             "rejected_observations": int(last.rejected_observations),
             "rejected_inputs": int(last.rejected_inputs),
             "lom_rejected_epochs": sum(bool(m.lom_rejected) for m in status),
+            # where they happened: the paper's initialisation or the points and the path
+            "lom_rejected_in_paper_part": sum(
+                bool(m.lom_rejected) and _stamp_s(m.header.stamp) - t0_unix_s < plan.paper_end_s
+                for m in status),
             "status_messages": len(status),
         }
     for _, array in topics["/diagnostics"]:
@@ -275,7 +279,8 @@ def report_text(ev: Evaluation, paths: dict[str, Path] | None = None) -> str:
         lines.append(
             f"fusion: {st['updates']} RTS updates, {st['imu_samples']} IMU samples; rejected "
             f"observations (w-test outliers) {st['rejected_observations']}, LOM-rejected epochs "
-            f"{st['lom_rejected_epochs']}, rejected inputs {st['rejected_inputs']}")
+            f"{st['lom_rejected_epochs']} ({st['lom_rejected_in_paper_part']} in the paper's "
+            f"initialisation), rejected inputs {st['rejected_inputs']}")
     if ev.rejected_by_reason:
         counts = ", ".join(f"{k} {v}" for k, v in ev.rejected_by_reason.items())
         lines.append(f"  by reason (fusion_node diagnostics): {counts}")
