@@ -72,7 +72,9 @@ def main(argv: list[str] | None = None) -> int:
 
     failures: list[str] = []
     outcome = run_chain(plan, run_dir, inputs, env, failures)
-    paths = {"bag": run_dir / "bag", "measurement log": run_dir / "measurements",
+    paths = {"bag": run_dir / "bag",
+             "measurement log": run_dir / "measurements" / "points.csv",
+             "  as GeoJSONL": run_dir / "measurements" / "points.geojsonl",
              "node logs": run_dir / "logs", "launcher log": run_dir / "launch.log"}
     ev = demo_report.Evaluation()
     if outcome is not None:

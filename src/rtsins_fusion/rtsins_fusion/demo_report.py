@@ -71,6 +71,8 @@ class Evaluation:
     status: dict[str, Any] = field(default_factory=dict)
     rejected_by_reason: dict[str, str] = field(default_factory=dict)
     phases: list[tuple[float, str]] = field(default_factory=list)
+    bag_counts: dict[str, int] = field(default_factory=dict)
+    bag_duration_s: float = math.nan
 
     # -- static ---------------------------------------------------------------------------
     @property
@@ -184,8 +186,13 @@ def evaluate_points(plan: DemoPlan, t0_unix_s: float, rows: list[dict[str, str]]
 
 def evaluate_bag(plan: DemoPlan, t0_unix_s: float, bag: Path, ev: Evaluation) -> Evaluation:
     """Add the fused tip track, the filter's counters and the rejections from the bag."""
+    from rosbags.rosbag2 import Reader
+
     from rtsins_fusion.bagio.reading import read_topics
 
+    with Reader(bag) as reader:
+        ev.bag_counts = {t: int(info.msgcount) for t, info in reader.topics.items()}
+        ev.bag_duration_s = reader.duration * 1e-9
     topics = read_topics(bag, ["/fusion/tip", "/fusion/status", "/diagnostics"])
     status = [m for _, m in topics["/fusion/status"]]
     ready = [_stamp_s(m.header.stamp) for m in status if m.ready]
@@ -286,6 +293,9 @@ def report_text(ev: Evaluation, paths: dict[str, Path] | None = None) -> str:
         lines.append(f"  by reason (fusion_node diagnostics): {counts}")
     for name, path in (paths or {}).items():
         lines.append(f"{name + ':':<17}{path}")
+        if name == "bag" and ev.bag_counts:
+            counts = ", ".join(f"{t} {n}" for t, n in sorted(ev.bag_counts.items()))
+            lines.append(f"{'':<17}({ev.bag_duration_s:.0f} s: {counts})")
     lines.append("=" * 78)
     return "\n".join(lines)
 
