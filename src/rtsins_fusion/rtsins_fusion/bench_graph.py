@@ -5,7 +5,14 @@
 - ``graph.latency_ms``: an RTS observation published (host time at publish) to the
   ``/fusion/odometry`` of its epoch received, between processes over DDS: this process plays
   the simulated IMU and RTS in real time with live stamps, the fusion node runs as its own
-  process. It includes the reorder buffer (``reorder_buffer_s``) by design.
+  process. Each message is published at its stamp plus the transport latency of a simulated
+  bag (``input_events``: IMU 2 ms, RTS 30 ms; a TS16's epoch reaches the host tens of ms
+  after its measurement), so the IMU sample that covers an RTS epoch has been published
+  before the epoch, as in the field and in every recorded bag. The figure is then what the
+  graph adds (DDS, conversion, filter update, publishing), not a wait for the next IMU
+  sample: ``bench_latency(params_file, rts_latency_s=0.0)`` publishes the RTS at its stamp
+  and adds that wait (up to one IMU period). The pipeline's early release of an RTS epoch
+  applies; with the buffer alone it would include ``reorder_buffer_s``.
 """
 
 from __future__ import annotations
@@ -30,6 +37,8 @@ from rtsins_fusion.graph_profile import resolve_file
 OFFLINE_RUNS = 3
 LIVE_DURATION_S = 14.0
 MATCH_TOLERANCE_NS = 2_000  # stamps pass through float seconds inside the core
+IMU_LATENCY_S = 0.002  # publish time after the stamp, as input_bag.input_events
+RTS_LATENCY_S = 0.03
 
 
 def _params_file(directory: Path) -> tuple[Path, dict]:
@@ -62,8 +71,16 @@ def _percentile(values: list[float], q: float) -> float:
     return ordered[k]
 
 
-def bench_latency(params_file: Path) -> dict:
-    """RTS published -> /fusion/odometry of that epoch received, ms (fusion node in a process)."""
+def bench_latency(params_file: Path, rts_latency_s: float = RTS_LATENCY_S) -> dict:
+    """RTS published -> /fusion/odometry of that epoch received, ms (fusion node in a process).
+
+    Parameters
+    ----------
+    params_file : Path
+        Parameter file of the fusion node.
+    rts_latency_s : float
+        Host time of publishing an RTS observation after its stamp (IMU: 2 ms).
+    """
     import dataclasses
 
     import rclpy
@@ -72,9 +89,10 @@ def bench_latency(params_file: Path) -> dict:
     from rclpy.qos import QoSProfile, ReliabilityPolicy
     from sensor_msgs.msg import Imu
 
-    from rtsins_fusion.bagio.input_bag import imu_message, rts_message
+    from rtsins_fusion.bagio.input_bag import imu_message, input_events, rts_message
     from rtsins_fusion.bagio.typestore import smartpole_typestore
     from rtsins_fusion.core.simulation import Scenario, simulate_run
+    from rtsins_fusion.core.types import ImuSample
     from rtsins_fusion.graph_topics import IMU_TOPIC, RTS_TOPIC, TOPIC_TYPES
     from rtsins_fusion.nodes.conversions import stamp_to_ns
     from rtsins_msgs.msg import RtsObservation
@@ -111,7 +129,12 @@ def bench_latency(params_file: Path) -> dict:
                     latencies.append((now - published[keys[i]]) * 1e3)
 
         node.create_subscription(Odometry, "/fusion/odometry", on_odometry, qos)
-        executor = SingleThreadedExecutor(context=context)
+        try:  # as the fusion node: the events executor delivers with less delay
+            from rclpy.experimental import EventsExecutor
+
+            executor = EventsExecutor(context=context)
+        except ImportError:
+            executor = SingleThreadedExecutor(context=context)
         executor.add_node(node)
         spinner = threading.Thread(target=executor.spin, daemon=True)
         spinner.start()
@@ -122,25 +145,30 @@ def bench_latency(params_file: Path) -> dict:
                 raise RuntimeError("the fusion node did not come up")
             time.sleep(0.05)
         time.sleep(0.5)
-        events = sorted([(s.t_s, 0, s) for s in sim.imu] + [(o.t_s, 1, o) for o in sim.rts],
-                        key=lambda e: (e[0], e[1]))
+        # the order and the log times of a simulated bag (stamp + transport latency)
+        events = input_events(sim.imu, sim.rts, imu_latency_s=IMU_LATENCY_S,
+                              rts_latency_s=rts_latency_s)
         t0 = time.time() + 0.2
         t0_ns = round(t0 * 1e9)
-        for t_s, kind, item in events:
-            delay = t0 + t_s - time.time()
+        for ev in events:
+            item = ev.item
+            # the same messages a simulated bag holds, published as CDR bytes
+            if isinstance(item, ImuSample):
+                data = bytes(store.serialize_cdr(imu_message(store, item, t0_ns), IMU_TYPE))
+            else:
+                stamp_ns = t0_ns + round(item.t_s * 1e9)
+                msg = rts_message(store, item, t0_ns, len(published), stamp_ns)
+                data = bytes(store.serialize_cdr(msg, RTS_TYPE))
+            delay = t0 + ev.log_t_s - time.time()
             if delay > 0:
                 time.sleep(delay)
-            # the same messages a simulated bag holds, published as CDR bytes
-            if kind == 0:
-                imu_pub.publish(bytes(store.serialize_cdr(imu_message(store, item, t0_ns),
-                                                          IMU_TYPE)))
+            if isinstance(item, ImuSample):
+                imu_pub.publish(data)
             else:
-                stamp_ns = t0_ns + round(t_s * 1e9)
-                msg = rts_message(store, item, t0_ns, len(published), stamp_ns)
                 with lock:
                     published[stamp_ns] = time.time()
                     bisect.insort(keys, stamp_ns)
-                rts_pub.publish(bytes(store.serialize_cdr(msg, RTS_TYPE)))
+                rts_pub.publish(data)
         time.sleep(1.0)
         executor.shutdown(timeout_sec=2.0)
     finally:
@@ -154,7 +182,7 @@ def bench_latency(params_file: Path) -> dict:
         raise RuntimeError("no /fusion/odometry matched an RTS epoch")
     return {"latency_ms": {"median": statistics.median(latencies),
                            "p99": _percentile(latencies, 0.99), "n": len(latencies)},
-            "rts_published": len(published)}
+            "rts_published": len(published), "rts_latency_s": rts_latency_s}
 
 
 def run() -> dict:

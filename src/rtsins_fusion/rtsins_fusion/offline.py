@@ -36,7 +36,7 @@ from tqdm import tqdm
 from rtsins_fusion import fusion_parameters
 from rtsins_fusion.bagio.cdr import decode_imu_records
 from rtsins_fusion.bagio.typestore import smartpole_typestore
-from rtsins_fusion.core.frames import FLIP_YZ, l_to_enu
+from rtsins_fusion.core.frames import FLIP_YZ
 from rtsins_fusion.core.types import FusionOutput, ImuSample
 from rtsins_fusion.fusion_session import FusionSession
 from rtsins_fusion.graph_profile import resolve_file
@@ -47,7 +47,7 @@ from rtsins_fusion.graph_topics import (
     TIP_TOPIC,
     TOPIC_TYPES,
 )
-from rtsins_fusion.nodes.conversions import StatusCounters, quaternion_enu_flu_xyzw, s_to_ns
+from rtsins_fusion.nodes.conversions import StatusCounters, quaternions_enu_flu_xyzw, s_to_ns
 from rtsins_fusion.nodes.output_messages import has_pose, output_records
 from rtsins_msgs.msg import RtsObservation
 
@@ -88,19 +88,31 @@ class OfflineResult:
 
 def csv_row(out: FusionOutput) -> list[str]:
     """One CSV row of an output, in rts_enu (z up); floats at full precision."""
-    tip = l_to_enu(out.tip_m)
-    sd = np.sqrt(np.abs(np.diag(np.asarray(out.tip_covariance_m2))))
-    pos = l_to_enu(out.position_m)
-    quaternion = (quaternion_enu_flu_xyzw(out.quaternion_wxyz) if has_pose(out)
-                  else (math.nan,) * 4)
-    rep = out.update
-    values: list[Any] = [
-        out.t_s, out.phase, int(out.ready), *tip, *sd, *pos, *quaternion,
-        out.tilt_rad, out.yaw_sd_rad, int(rep is not None),
-        int(bool(rep.lom_rejected)) if rep else 0,
-        int(np.sum(rep.rejected)) if rep else 0,
-    ]
-    return [repr(float(v)) if isinstance(v, float | np.floating) else str(v) for v in values]
+    return [str(v) for v in csv_rows([out])[0]]
+
+
+def csv_rows(outputs: list[FusionOutput]) -> list[list[Any]]:
+    """The CSV rows of a block of outputs (Python floats: ``csv`` writes them with repr)."""
+    tip = np.stack([np.asarray(o.tip_m, dtype=float) for o in outputs]) * FLIP_YZ
+    tip_cov = np.stack([np.asarray(o.tip_covariance_m2, dtype=float) for o in outputs])
+    sd = np.sqrt(np.abs(np.diagonal(tip_cov, axis1=1, axis2=2)))
+    pos = np.stack([np.asarray(o.position_m, dtype=float) for o in outputs]) * FLIP_YZ
+    quaternion = np.full((len(outputs), 4), math.nan)
+    posed = [i for i, o in enumerate(outputs) if has_pose(o)]
+    if posed:
+        quaternion[posed] = quaternions_enu_flu_xyzw(
+            np.stack([np.asarray(outputs[i].quaternion_wxyz, dtype=float) for i in posed]))
+    floats = np.concatenate([tip, sd, pos, quaternion], axis=1).tolist()
+    rows = []
+    for out, values in zip(outputs, floats, strict=True):
+        rep = out.update
+        rows.append([
+            float(out.t_s), out.phase, int(out.ready), *values, float(out.tilt_rad),
+            float(out.yaw_sd_rad), int(rep is not None),
+            int(bool(rep.lom_rejected)) if rep else 0,
+            int(np.sum(rep.rejected)) if rep else 0,
+        ])
+    return rows
 
 
 def process_bag(
@@ -245,19 +257,20 @@ def _write_outputs(
     result: OfflineResult,
 ) -> None:
     """Write the outputs to the bag (serialized directly) and their CSV rows (one call)."""
-    rows = []
+    outputs = [out for outs, _ in batches for out in outs]
+    if not outputs:
+        return
+    counters = [c for outs, c in batches for _ in outs]
     write = writer.write
-    for outputs, counters in batches:
-        for out in outputs:
-            t_ns = s_to_ns(out.t_s)
-            for topic, data in output_records(out, settings, model, counters).items():
-                write(out_conns[topic], t_ns, data)
-            rows.append(csv_row(out))
-            if result.ready_at_s is None and out.ready:
-                result.ready_at_s = out.t_s
-    result.outputs += len(rows)
-    table.writerows(rows)
-
+    for out, records in zip(outputs, output_records(outputs, counters, settings, model),
+                            strict=True):
+        t_ns = s_to_ns(out.t_s)
+        for topic, data in records:
+            write(out_conns[topic], t_ns, data)
+    if result.ready_at_s is None:
+        result.ready_at_s = next((out.t_s for out in outputs if out.ready), None)
+    result.outputs += len(outputs)
+    table.writerows(csv_rows(outputs))
 
 def load_params(path: str | None) -> dict[str, Any]:
     """Read the fusion node's parameter file (default: the package's config/fusion.yaml)."""

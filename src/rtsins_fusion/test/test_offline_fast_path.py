@@ -163,11 +163,14 @@ def test_output_records_equal_the_serialized_messages(bag: Path) -> None:
     assert {"waiting", "aligning", "tracking"} <= phases
     assert any(out.update is not None for out, _ in outputs)
     no_report = dataclasses.replace(outputs[-1][0], phase="coasting", update=None)
-    for out, counters in [*outputs, (no_report, outputs[-1][1])]:
-        for model in ("spherical", "cartesian"):
+    cases = [*outputs, (no_report, outputs[-1][1])]
+    for model in ("spherical", "cartesian"):
+        block = output_records([o for o, _ in cases], [c for _, c in cases], settings, model)
+        for (out, counters), records in zip(cases, block, strict=True):
             msgs = output_messages(out, settings, model, counters)
-            records = output_records(out, settings, model, counters)
-            assert list(records) == list(msgs)
-            for topic, msg in msgs.items():
+            # alone (as the fusion node converts it) and in a block: the same bytes
+            assert output_records([out], [counters], settings, model)[0] == records
+            assert [t for t, _ in records] == list(msgs)
+            for (topic, data), msg in zip(records, msgs.values(), strict=True):
                 ref = bytes(store.serialize_cdr(to_rosbags(msg, store), TOPIC_TYPES[topic]))
-                assert records[topic] == ref, topic
+                assert data == ref, topic

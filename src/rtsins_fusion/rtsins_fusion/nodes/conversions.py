@@ -21,11 +21,10 @@ from typing import Any
 
 import numpy as np
 
-from rtsins_fusion.core.filter import ATT, N_STATES, POS, VEL
+from rtsins_fusion.core.filter import ATT, POS, VEL
 from rtsins_fusion.core.frames import FLIP_YZ, flu_to_frd, l_to_enu, quaternion_to_matrix, skew
 from rtsins_fusion.core.types import FusionOutput, ImuSample, RtsObservation
 
-_D = np.diag(FLIP_YZ)
 #: The filter output has no angular rate: twist.angular is zero with this variance (unknown).
 UNKNOWN_VARIANCE = 1.0e6
 LOCK_IN = 1  # rtsins_msgs/RtsObservation.LOCK_IN
@@ -116,10 +115,7 @@ def quaternion_enu_flu_xyzw(q_wxyz_l_frd: np.ndarray) -> tuple[float, float, flo
 
 def pose_covariance_enu(out: FusionOutput) -> np.ndarray:
     """6x6 covariance (x, y, z, rot x, rot y, rot z) of the IMU pose in rts_enu."""
-    J = np.zeros((6, N_STATES))
-    J[0:3, POS] = _D
-    J[3:6, ATT] = _D
-    return _sym(J @ np.asarray(out.covariance) @ J.T)
+    return pose_covariances_enu(np.asarray(out.covariance)[None])[0]
 
 
 def tip_pose_covariance_enu(out: FusionOutput) -> np.ndarray:
@@ -128,44 +124,129 @@ def tip_pose_covariance_enu(out: FusionOutput) -> np.ndarray:
     The position block is the core's tip covariance; the cross block follows from
     ``tip = r + C l_bv`` with ``C l_bv = tip - r`` (F-eq C16), as the core computes it.
     """
-    P = np.asarray(out.covariance)
-    lever_l = np.asarray(out.tip_m) - np.asarray(out.position_m)
-    J_tip = np.zeros((3, N_STATES))
-    J_tip[:, ATT] = -skew(lever_l)
-    J_tip[:, POS] = np.eye(3)
-    cross = J_tip @ P[:, ATT]
-    cov_l = np.zeros((6, 6))
-    cov_l[0:3, 0:3] = np.asarray(out.tip_covariance_m2)
-    cov_l[0:3, 3:6] = cross
-    cov_l[3:6, 0:3] = cross.T
-    cov_l[3:6, 3:6] = P[ATT, ATT]
-    D6 = np.diag(np.concatenate([FLIP_YZ, FLIP_YZ]))
-    return _sym(D6 @ cov_l @ D6)
+    return tip_pose_covariances_enu(
+        np.asarray(out.covariance)[None], np.asarray(out.tip_m)[None],
+        np.asarray(out.position_m)[None], np.asarray(out.tip_covariance_m2)[None])[0]
 
 
 def twist_flu(out: FusionOutput) -> tuple[np.ndarray, np.ndarray]:
     """Velocity in base_link (FLU) and the 6x6 twist covariance (angular part unknown)."""
-    C = quaternion_to_matrix(np.asarray(out.quaternion_wxyz))
-    J = _D @ C.T  # l -> body FRD -> FLU
-    v = J @ np.asarray(out.velocity_m_s)
-    cov = np.zeros((6, 6))
-    cov[0:3, 0:3] = _sym(J @ np.asarray(out.covariance)[VEL, VEL] @ J.T)
-    cov[3:6, 3:6] = np.eye(3) * UNKNOWN_VARIANCE
+    v, cov = twists_flu(np.asarray(out.quaternion_wxyz)[None],
+                        np.asarray(out.velocity_m_s)[None], np.asarray(out.covariance)[None])
+    return v[0], cov[0]
+
+
+# --- outputs, batched: the node converts one output, offline processing a block of them ----
+# Element-wise numpy only (no matrix products, whose summation order depends on the shapes),
+# so an output gets bit-identical values alone (fusion node) or in a block (offline).
+_POSE_ROWS = np.r_[6:9, 0:3]  # error state indices of (x, y, z, rot x, rot y, rot z): POS, ATT
+_SIGN6 = np.concatenate([FLIP_YZ, FLIP_YZ])
+_SIGN66 = _SIGN6[:, None] * _SIGN6[None, :]
+
+
+def _mat3(A: np.ndarray, B: np.ndarray) -> np.ndarray:
+    """``A @ B`` of stacked 3x3 matrices, summed in index order, element-wise."""
+    return (A[..., :, 0:1] * B[..., 0:1, :] + A[..., :, 1:2] * B[..., 1:2, :]
+            + A[..., :, 2:3] * B[..., 2:3, :])
+
+
+def _sym_n(m: np.ndarray) -> np.ndarray:
+    return 0.5 * (m + np.swapaxes(m, -1, -2))
+
+
+def pose_covariances_enu(P: np.ndarray) -> np.ndarray:
+    """:func:`pose_covariance_enu` of stacked error-state covariances ``(N, 15, 15)``."""
+    P = np.asarray(P, dtype=float)
+    return _sym_n(P[:, _POSE_ROWS[:, None], _POSE_ROWS[None, :]] * _SIGN66)
+
+
+def tip_pose_covariances_enu(P: np.ndarray, tip_l: np.ndarray, position_l: np.ndarray,
+                             tip_cov_l: np.ndarray) -> np.ndarray:
+    """:func:`tip_pose_covariance_enu` of stacked outputs (``(N, 15, 15)``, ``(N, 3)``, ...).
+
+    Cross block ``J_tip P[:, ATT]`` with ``J_tip = [-[C l_bv]x, 0, I, 0, 0]`` (F-eq C16).
+    """
+    P = np.asarray(P, dtype=float)
+    lever = np.asarray(tip_l, dtype=float) - np.asarray(position_l, dtype=float)
+    cross = _mat3(-skew(lever), P[:, ATT, ATT]) + P[:, POS, ATT]
+    cov_l = np.empty((len(P), 6, 6))
+    cov_l[:, 0:3, 0:3] = tip_cov_l
+    cov_l[:, 0:3, 3:6] = cross
+    cov_l[:, 3:6, 0:3] = np.swapaxes(cross, -1, -2)
+    cov_l[:, 3:6, 3:6] = P[:, ATT, ATT]
+    return _sym_n(cov_l * _SIGN66)
+
+
+def twists_flu(q_wxyz: np.ndarray, v_l: np.ndarray, P: np.ndarray
+               ) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`twist_flu` of stacked outputs: velocities ``(N, 3)``, covariances ``(N, 6, 6)``."""
+    C = quaternion_to_matrix(np.asarray(q_wxyz, dtype=float))
+    J = np.swapaxes(C, -1, -2) * FLIP_YZ[:, None]  # l -> body FRD -> FLU: D C^T
+    v_l = np.asarray(v_l, dtype=float)
+    v = J[..., 0] * v_l[:, 0:1] + J[..., 1] * v_l[:, 1:2] + J[..., 2] * v_l[:, 2:3]
+    cov = np.zeros((len(J), 6, 6))
+    cov[:, 0:3, 0:3] = _sym_n(_mat3(_mat3(J, np.asarray(P, dtype=float)[:, VEL, VEL]),
+                                    np.swapaxes(J, -1, -2)))
+    cov[:, 3:6, 3:6] = np.eye(3) * UNKNOWN_VARIANCE
     return v, cov
 
 
-def fill_odometry(msg: Any, out: FusionOutput, world_frame: str, body_frame: str) -> Any:
-    """Fill a ``nav_msgs/Odometry`` with the output (pose of base_link in rts_enu)."""
+def quaternions_enu_flu_xyzw(q_wxyz: np.ndarray) -> np.ndarray:
+    """:func:`quaternion_enu_flu_xyzw` of stacked quaternions ``(N, 4)`` (same arithmetic)."""
+    q = np.asarray(q_wxyz, dtype=float)
+    w, x, y, z = q[:, 0], q[:, 1], q[:, 2], q[:, 3]
+    norm = np.sqrt(w * w + x * x + y * y + z * z)
+    return np.stack([x / norm, -y / norm, -z / norm, w / norm], axis=-1)
+
+
+@dataclass(frozen=True)
+class PoseValues:
+    """What the pose messages of N outputs (with a pose) hold: rts_enu, base_link FLU."""
+
+    position: np.ndarray  # (N, 3) IMU position
+    quaternion_xyzw: np.ndarray  # (N, 4) FLU -> rts_enu
+    pose_covariance: np.ndarray  # (N, 6, 6)
+    velocity_flu: np.ndarray  # (N, 3)
+    twist_covariance: np.ndarray  # (N, 6, 6)
+    tip: np.ndarray  # (N, 3)
+    tip_pose_covariance: np.ndarray  # (N, 6, 6)
+
+
+def pose_values(outs: list[FusionOutput]) -> PoseValues:
+    """The message values of outputs that have a pose, computed for all of them at once."""
+    P = np.stack([np.asarray(o.covariance, dtype=float) for o in outs])
+    q = np.stack([np.asarray(o.quaternion_wxyz, dtype=float) for o in outs])
+    r = np.stack([np.asarray(o.position_m, dtype=float) for o in outs])
+    tip = np.stack([np.asarray(o.tip_m, dtype=float) for o in outs])
+    v, twist_cov = twists_flu(q, np.stack([np.asarray(o.velocity_m_s) for o in outs]), P)
+    tip_cov = np.stack([np.asarray(o.tip_covariance_m2, dtype=float) for o in outs])
+    return PoseValues(
+        position=r * FLIP_YZ,
+        quaternion_xyzw=quaternions_enu_flu_xyzw(q),
+        pose_covariance=pose_covariances_enu(P),
+        velocity_flu=v,
+        twist_covariance=twist_cov,
+        tip=tip * FLIP_YZ,
+        tip_pose_covariance=tip_pose_covariances_enu(P, tip, r, tip_cov),
+    )
+
+
+def fill_odometry(msg: Any, out: FusionOutput, world_frame: str, body_frame: str,
+                  values: PoseValues | None = None, i: int = 0) -> Any:
+    """Fill a ``nav_msgs/Odometry`` with the output (pose of base_link in rts_enu).
+
+    ``values`` (row ``i``) are the output's :func:`pose_values` if already computed.
+    """
+    v = values if values is not None else pose_values([out])
     set_stamp(msg.header.stamp, s_to_ns(out.t_s))
     msg.header.frame_id = world_frame
     msg.child_frame_id = body_frame
-    _set_xyz(msg.pose.pose.position, l_to_enu(out.position_m))
-    _set_quaternion(msg.pose.pose.orientation, quaternion_enu_flu_xyzw(out.quaternion_wxyz))
-    msg.pose.covariance = _flat36(pose_covariance_enu(out))
-    v, twist_cov = twist_flu(out)
-    _set_xyz(msg.twist.twist.linear, v)
+    _set_xyz(msg.pose.pose.position, v.position[i])
+    _set_quaternion(msg.pose.pose.orientation, tuple(v.quaternion_xyzw[i].tolist()))
+    msg.pose.covariance = _flat36(v.pose_covariance[i])
+    _set_xyz(msg.twist.twist.linear, v.velocity_flu[i])
     _set_xyz(msg.twist.twist.angular, np.zeros(3))
-    msg.twist.covariance = _flat36(twist_cov)
+    msg.twist.covariance = _flat36(v.twist_covariance[i])
     return msg
 
 
@@ -177,13 +258,15 @@ def fill_tip(msg: Any, out: FusionOutput, world_frame: str) -> Any:
     return msg
 
 
-def fill_tip_covariance(msg: Any, out: FusionOutput, world_frame: str) -> Any:
+def fill_tip_covariance(msg: Any, out: FusionOutput, world_frame: str,
+                        values: PoseValues | None = None, i: int = 0) -> Any:
     """Fill a ``geometry_msgs/PoseWithCovarianceStamped``: tip position, pole attitude."""
+    v = values if values is not None else pose_values([out])
     set_stamp(msg.header.stamp, s_to_ns(out.t_s))
     msg.header.frame_id = world_frame
-    _set_xyz(msg.pose.pose.position, l_to_enu(out.tip_m))
-    _set_quaternion(msg.pose.pose.orientation, quaternion_enu_flu_xyzw(out.quaternion_wxyz))
-    msg.pose.covariance = _flat36(tip_pose_covariance_enu(out))
+    _set_xyz(msg.pose.pose.position, v.tip[i])
+    _set_quaternion(msg.pose.pose.orientation, tuple(v.quaternion_xyzw[i].tolist()))
+    msg.pose.covariance = _flat36(v.tip_pose_covariance[i])
     return msg
 
 
@@ -240,10 +323,6 @@ def _set_quaternion(target: Any, xyzw: tuple[float, float, float, float]) -> Non
 
 def _flat36(m: np.ndarray) -> np.ndarray:
     return np.ascontiguousarray(m, dtype=float).reshape(36)
-
-
-def _sym(m: np.ndarray) -> np.ndarray:
-    return 0.5 * (m + m.T)
 
 
 def _u32(n: int) -> int:

@@ -40,7 +40,7 @@ from rtsins_fusion.graph_topics import (
     TIP_TOPIC,
 )
 from rtsins_fusion.nodes.node_runner import run_node
-from rtsins_fusion.nodes.output_messages import output_messages
+from rtsins_fusion.nodes.output_messages import iter_output_messages
 from rtsins_msgs.msg import FilterStatus, RtsObservation
 
 OUTPUT_DEPTH = 100
@@ -148,8 +148,9 @@ class FusionNode(Node):
     # --- outputs ---------------------------------------------------------------------------
     def _publish(self, out: FusionOutput) -> None:
         self._track_phase(out)
-        msgs = output_messages(out, self.settings, self.config.model, self.session.counters())
-        for topic, msg in msgs.items():
+        # each message leaves as soon as it is built: odometry first, no timer in between
+        for topic, msg in iter_output_messages(out, self.settings, self.config.model,
+                                               self.session.counters()):
             self.publishers_by_topic[topic].publish(msg)
         self.last_output = out
         self.published += 1

@@ -8,6 +8,7 @@ Imports message classes only (no DDS). The fusion node publishes :func:`output_m
 from __future__ import annotations
 
 import math
+from collections.abc import Iterator
 from typing import Any
 
 import numpy as np
@@ -15,7 +16,6 @@ from geometry_msgs.msg import PointStamped, PoseWithCovarianceStamped
 from nav_msgs.msg import Odometry
 
 from rtsins_fusion.bagio.cdr import CdrWriter
-from rtsins_fusion.core.frames import l_to_enu
 from rtsins_fusion.core.types import FusionOutput
 from rtsins_fusion.graph_topics import ODOMETRY_TOPIC, STATUS_TOPIC, TIP_COVARIANCE_TOPIC, TIP_TOPIC
 from rtsins_fusion.nodes.conversions import (
@@ -25,11 +25,8 @@ from rtsins_fusion.nodes.conversions import (
     fill_status,
     fill_tip,
     fill_tip_covariance,
-    pose_covariance_enu,
-    quaternion_enu_flu_xyzw,
+    pose_values,
     s_to_ns,
-    tip_pose_covariance_enu,
-    twist_flu,
 )
 from rtsins_msgs.msg import FilterStatus
 
@@ -55,60 +52,97 @@ def output_messages(
     counters : StatusCounters
         Counters to put into FilterStatus.
     """
+    return dict(iter_output_messages(out, settings, model, counters))
+
+
+def iter_output_messages(
+    out: FusionOutput, settings: dict[str, Any], model: str, counters: StatusCounters
+) -> Iterator[tuple[str, Any]]:
+    """Yield the ``(topic, message)`` pairs of :func:`output_messages`, each once it is built.
+
+    The fusion node publishes each as it comes, so ``/fusion/odometry`` leaves before the
+    other three are built. Parameters as for :func:`output_messages`.
+    """
     world = settings["world_frame_id"]
-    msgs: dict[str, Any] = {}
     if has_pose(out):
-        msgs[ODOMETRY_TOPIC] = fill_odometry(Odometry(), out, world, settings["body_frame_id"])
-        msgs[TIP_TOPIC] = fill_tip(PointStamped(), out, world)
-        msgs[TIP_COVARIANCE_TOPIC] = fill_tip_covariance(PoseWithCovarianceStamped(), out, world)
-    msgs[STATUS_TOPIC] = fill_status(FilterStatus(), out, model, settings["filter_frame_id"],
-                                     counters)
-    return msgs
+        values = pose_values([out])
+        yield ODOMETRY_TOPIC, fill_odometry(Odometry(), out, world, settings["body_frame_id"],
+                                            values)
+        yield TIP_TOPIC, fill_tip(PointStamped(), out, world)
+        yield TIP_COVARIANCE_TOPIC, fill_tip_covariance(PoseWithCovarianceStamped(), out,
+                                                        world, values)
+    yield STATUS_TOPIC, fill_status(FilterStatus(), out, model, settings["filter_frame_id"],
+                                    counters)
 
 
 def output_records(
-    out: FusionOutput, settings: dict[str, Any], model: str, counters: StatusCounters
-) -> dict[str, bytes]:
-    """Return ``{topic: CDR bytes}`` of :func:`output_messages`, without message objects.
+    outputs: list[FusionOutput], counters: list[StatusCounters], settings: dict[str, Any],
+    model: str,
+) -> list[list[tuple[str, bytes]]]:
+    """CDR bytes of :func:`output_messages` for a block of outputs, without message objects.
 
-    The values come from the same conversion functions as the fusion node's messages, in the
-    same field order, so the bytes equal the serialization of :func:`output_messages` (tested
-    against rosbags' serializer). Used by ``smartpole-offline``, where building message
-    objects would cost more than the filter.
+    The values come from the same conversion functions as the fusion node's messages
+    (:func:`~rtsins_fusion.nodes.conversions.pose_values`, element-wise, so a block gives
+    each output the values it gets alone), in the same field order: the bytes equal the
+    serialization of :func:`output_messages` (tested against rosbags' serializer). Used by
+    ``smartpole-offline``, where building message objects would cost more than the filter.
 
     Parameters
     ----------
-    out, settings, model, counters
+    outputs : list of FusionOutput
+        Outputs of the pipeline.
+    counters : list of StatusCounters
+        The counters for each output's FilterStatus.
+    settings, model
         As for :func:`output_messages`.
+
+    Returns
+    -------
+    list
+        Per output, ``(topic, bytes)`` in the order :func:`output_messages` has them.
     """
-    t_ns = s_to_ns(out.t_s)
     world = settings["world_frame_id"]
-    records: dict[str, bytes] = {}
-    if has_pose(out):
-        position = l_to_enu(out.position_m).tolist()
-        quaternion = quaternion_enu_flu_xyzw(out.quaternion_wxyz)
-        tip = l_to_enu(out.tip_m).tolist()
-        v, twist_cov = twist_flu(out)
-        w = CdrWriter()
-        w.header(t_ns, world)
-        w.string(settings["body_frame_id"])
-        w.float64(*position, *quaternion)
-        w.float64_array(pose_covariance_enu(out))
-        w.float64(*v.tolist(), 0.0, 0.0, 0.0)
-        w.float64_array(twist_cov)
-        records[ODOMETRY_TOPIC] = w.getvalue()
-        w = CdrWriter()
-        w.header(t_ns, world)
-        w.float64(*tip)
-        records[TIP_TOPIC] = w.getvalue()
-        w = CdrWriter()
-        w.header(t_ns, world)
-        w.float64(*tip, *quaternion)
-        w.float64_array(tip_pose_covariance_enu(out))
-        records[TIP_COVARIANCE_TOPIC] = w.getvalue()
-    records[STATUS_TOPIC] = status_record(out, model, settings["filter_frame_id"], counters,
-                                          t_ns)
+    t_ns = [s_to_ns(out.t_s) for out in outputs]
+    posed = [i for i, out in enumerate(outputs) if has_pose(out)]
+    records: list[list[tuple[str, bytes]]] = [[] for _ in outputs]
+    if posed:
+        v = pose_values([outputs[i] for i in posed])
+        stamps = [t_ns[i] for i in posed]
+        n = len(posed)
+        odometry = _fixed_layout(stamps, [world, settings["body_frame_id"]], np.concatenate(
+            [v.position, v.quaternion_xyzw, v.pose_covariance.reshape(n, 36), v.velocity_flu,
+             np.zeros((n, 3)), v.twist_covariance.reshape(n, 36)], axis=1))
+        tip = _fixed_layout(stamps, [world], v.tip)
+        tip_cov = _fixed_layout(stamps, [world], np.concatenate(
+            [v.tip, v.quaternion_xyzw, v.tip_pose_covariance.reshape(n, 36)], axis=1))
+        for k, i in enumerate(posed):
+            records[i] += [(ODOMETRY_TOPIC, odometry[k]), (TIP_TOPIC, tip[k]),
+                           (TIP_COVARIANCE_TOPIC, tip_cov[k])]
+    frame = settings["filter_frame_id"]
+    for i, out in enumerate(outputs):
+        records[i].append((STATUS_TOPIC, status_record(out, model, frame, counters[i],
+                                                       t_ns[i])))
     return records
+
+
+def _fixed_layout(stamps_ns: list[int], strings: list[str], doubles: np.ndarray) -> list[bytes]:
+    """Records of a message that is a Header, more strings, then only float64 fields."""
+    w = CdrWriter()
+    w.header(0, strings[0])
+    for text in strings[1:]:
+        w.string(text)
+    w.float64()  # align to 8: the doubles follow without gaps
+    prefix = np.frombuffer(w.getvalue(), dtype=np.uint8)
+    n, k = doubles.shape
+    size = prefix.size + 8 * k
+    table = np.empty((n, size), dtype=np.uint8)
+    table[:, :prefix.size] = prefix
+    sec_nsec = np.array([divmod(t, 1_000_000_000) for t in stamps_ns], dtype=np.int64)
+    table[:, 4:8] = sec_nsec[:, 0].astype("<i4").view(np.uint8).reshape(n, 4)
+    table[:, 8:12] = sec_nsec[:, 1].astype("<u4").view(np.uint8).reshape(n, 4)
+    table[:, prefix.size:] = np.ascontiguousarray(doubles, dtype="<f8").view(np.uint8)
+    data = table.tobytes()
+    return [data[j * size:(j + 1) * size] for j in range(n)]
 
 
 def status_record(out: FusionOutput, model: str, frame: str, counters: StatusCounters,
