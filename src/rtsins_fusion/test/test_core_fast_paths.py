@@ -13,10 +13,11 @@ import pytest
 from rtsins_fusion.core import observations as obs
 from rtsins_fusion.core import testing as tst
 from rtsins_fusion.core.frames import exp_so3, matrix_to_quaternion, quaternion_to_matrix, skew
-from rtsins_fusion.core.pipeline import rts_update
+from rtsins_fusion.core.pipeline import rts_measurement, rts_update
 from rtsins_fusion.core.simulation import Scenario, default_p0, init_from_truth, truth_at
 from rtsins_fusion.core.strapdown import mechanize
 from rtsins_fusion.core.tip import pole_axis, tilt_angle, tilt_angle_one, tip_point, tip_point_one
+from rtsins_fusion.core.types import RtsObservation
 
 TOL = 1e-12
 
@@ -167,3 +168,26 @@ def test_batched_covariance_is_t_p_t_plus_q(earth_rate):
     if not earth_rate:
         one.predict(g, a, dt)
         np.testing.assert_allclose(one.P[0], expected, rtol=1e-12, atol=1e-20)
+
+
+def test_rts_sigmas_single_equal_batched():
+    for zen, dist in ((1.2, 3.0), (0.3, 80.0), (2.9, 0.5)):
+        batched = obs.rts_sigmas(np.array([0.4, zen, dist]), 0.003, 4.7e-6, 0.0018)
+        np.testing.assert_allclose(obs.rts_sigmas_one(zen, dist, 0.003, 4.7e-6, 0.0018),
+                                   batched, rtol=1e-14)
+
+
+def test_rts_measurement_sigmas_given_default_and_without_distance():
+    cfg = Scenario().fusion_config()
+    ob = RtsObservation(1.0, 0.5, 1.3, 20.0, True, sigma_hz_rad=2e-5,
+                        sigma_zenith_rad=math.nan, sigma_distance_m=-1.0)
+    p, sig = rts_measurement(ob, cfg)
+    default = obs.rts_sigmas(p, cfg.sigma_distance_m, cfg.sigma_angle_rad, cfg.sigma_atr_m)
+    expected = default.copy()
+    if cfg.use_observation_sigmas:
+        expected[0] = 2e-5
+    np.testing.assert_allclose(sig, expected, rtol=1e-14)
+    # angles only without a usable hint: numpy's semantics (no exception), D is NaN
+    ob2 = RtsObservation(1.0, 0.5, 1.3, math.nan, False)
+    p2, sig2 = rts_measurement(ob2, cfg)
+    assert math.isnan(p2[2]) and math.isnan(sig2[0]) and sig2.shape == (3,)

@@ -427,8 +427,13 @@ class BatchEKF:
     def _inject_one(self, dx: np.ndarray) -> None:
         """:meth:`inject` for N = 1: ``C <- Exp(phi) C``, the rest added in the buffer."""
         x = self._x[0]
-        E = np.array(rodrigues(*dx[ATT].tolist())).reshape(3, 3)
-        x[0:9] = (E @ x[0:9].reshape(3, 3)).reshape(9)
+        e00, e01, e02, e10, e11, e12, e20, e21, e22 = rodrigues(*dx[ATT].tolist())
+        c00, c01, c02, c10, c11, c12, c20, c21, c22 = x[0:9].tolist()
+        x[0:9] = (e00 * c00 + e01 * c10 + e02 * c20, e00 * c01 + e01 * c11 + e02 * c21,
+                  e00 * c02 + e01 * c12 + e02 * c22, e10 * c00 + e11 * c10 + e12 * c20,
+                  e10 * c01 + e11 * c11 + e12 * c21, e10 * c02 + e11 * c12 + e12 * c22,
+                  e20 * c00 + e21 * c10 + e22 * c20, e20 * c01 + e21 * c11 + e22 * c21,
+                  e20 * c02 + e21 * c12 + e22 * c22)
         x[9:15] += dx[3:9]  # v, r  <- dv, dr
         x[18:24] += dx[9:15]  # ba, bg <- dba, dbg
 

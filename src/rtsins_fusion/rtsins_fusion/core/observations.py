@@ -100,6 +100,16 @@ def rts_sigmas(
     return np.stack([s_hz, s_zen, np.full_like(dist, sigma_distance_m)], axis=-1)
 
 
+def rts_sigmas_one(
+    zenith_rad: float, distance_m: float, sigma_distance_m: float, sigma_angle_rad: float,
+    sigma_atr_m: float,
+) -> tuple[float, float, float]:
+    """:func:`rts_sigmas` of one observation in plain floats; ``distance_m`` must be > 0."""
+    s_zen = math.sqrt(sigma_angle_rad**2 + (sigma_atr_m / distance_m) ** 2)
+    s_hz = math.sqrt(sigma_angle_rad**2 + (sigma_atr_m / (distance_m * math.sin(zenith_rad))) ** 2)
+    return s_hz, s_zen, float(sigma_distance_m)
+
+
 def spherical_model(
     C: np.ndarray, r: np.ndarray, lever_arm_m: np.ndarray, p_obs: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -38,14 +38,18 @@ def rts_measurement(
     the returned vector (unused by an angles-only update) and in the ATR part of the angle
     sigmas.
     """
-    dist = ob.slope_distance_m if ob.distance_valid else distance_hint_m
+    dist = float(ob.slope_distance_m if ob.distance_valid else distance_hint_m)
     p = np.array([ob.hz_rad, ob.zenith_rad, dist])
-    sig = obs.rts_sigmas(p, config.sigma_distance_m, config.sigma_angle_rad, config.sigma_atr_m)
+    if not dist > 0.0:  # keep numpy's inf/NaN for a zero or missing distance
+        sig = obs.rts_sigmas(p, config.sigma_distance_m, config.sigma_angle_rad,
+                             config.sigma_atr_m).tolist()
+    else:  # once per epoch on the hot path: plain floats
+        sig = obs.rts_sigmas_one(ob.zenith_rad, dist, config.sigma_distance_m,
+                                 config.sigma_angle_rad, config.sigma_atr_m)
     if config.use_observation_sigmas:
-        given = np.array([ob.sigma_hz_rad, ob.sigma_zenith_rad, ob.sigma_distance_m])
-        ok = np.isfinite(given) & (given > 0.0)
-        sig = np.where(ok, given, sig)
-    return p, sig
+        given = (ob.sigma_hz_rad, ob.sigma_zenith_rad, ob.sigma_distance_m)
+        sig = [g if math.isfinite(g) and g > 0.0 else d for g, d in zip(given, sig, strict=True)]
+    return p, np.array(sig, dtype=float)
 
 
 def rts_update(
@@ -345,7 +349,7 @@ class FusionPipeline:
             i = 0
             if self.phase == "coasting":
                 self.phase = "tracking"
-        n_removed = int(res.removed[i].sum())
+        n_removed = int(np.count_nonzero(res.removed[i]))
         if n_removed:
             self.test_outcomes["observations_removed"] += n_removed
         if res.epoch_rejected[i]:

@@ -62,6 +62,10 @@ def tip_point(
     return r + lever_l, 0.5 * (cov + cov.transpose(0, 2, 1))
 
 
+_J_TEMPLATE = np.zeros((3, N_STATES))
+_J_TEMPLATE[:, POS] = np.eye(3)
+
+
 def tip_point_one(
     C: np.ndarray, r: np.ndarray, P: np.ndarray, tip_vector_m: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -72,9 +76,8 @@ def tip_point_one(
     """
     lever_l = C @ tip_vector_m
     u0, u1, u2 = lever_l.tolist()
-    J = np.zeros((3, N_STATES))
+    J = _J_TEMPLATE.copy()  # [0, 0, I, 0, 0]
     J[:, ATT] = ((0.0, u2, -u1), (-u2, 0.0, u0), (u1, -u0, 0.0))  # -[u]x
-    J[:, POS] = np.eye(3)
     cov = J @ P @ J.T
     return r + lever_l, 0.5 * (cov + cov.T)
 
