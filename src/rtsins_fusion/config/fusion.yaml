@@ -43,6 +43,7 @@
     max_imu_gap_s: 0.05        # a longer IMU pause cannot be bridged: the filter re-aligns
     coast_after_s: 0.5         # no RTS update for this long: phase "coasting"
     max_coast_s: 5.0           # a longer RTS outage is not bridged: the filter re-aligns
+    max_rejected_epochs: 20    # so many LOM-rejected RTS epochs in a row: the filter re-aligns
     output_rate_hz: 50.0       # outputs between updates (every update epoch is output too)
     # --- core: gravity and earth ----------------------------------------------------------
     latitude_rad: 0.8412486994612669

@@ -36,6 +36,7 @@ NODE_DEFAULTS: dict[str, Any] = {
     "diagnostics_period_s": 1.0,
     "input_timeout_s": 1.0,            # no input for this long (node clock): reported stale
     "max_coast_s": 5.0,                # RTS outage longer than this (stamps): re-align
+    "max_rejected_epochs": 20,         # this many LOM-rejected RTS epochs in a row: re-align
     "pole_length_m": 0.0,              # > 0: tip_vector_m = lever_arm_m + C_p^b [0, 0, l]
     "mounting_rpy_rad": [0.0, 0.0, 0.0],  # C_p^b as roll, pitch, yaw (pole -> body FRD)
 }

@@ -29,7 +29,7 @@ OBSERVATION_REASONS = ("rts_observation_removed", "rts_epoch_rejected")
 # reasons that are part of normal operation: RTS epochs before the filter can use them
 EXPECTED_REASONS = ("rts_before_alignment", "rts_no_distance_for_alignment")
 # reasons that report an event while the input itself was used
-EVENT_REASONS = ("imu_gap", "realign_after_rts_outage")
+EVENT_REASONS = ("imu_gap", "realign_after_rts_outage", "realign_after_rejected_epochs")
 _NOT_BAD = frozenset(OBSERVATION_REASONS + EXPECTED_REASONS + EVENT_REASONS)
 
 
@@ -45,11 +45,20 @@ class FusionSession:
         it the pipeline starts again (static start, then the initialisation motion): a MEMS
         solution that coasted longer may come back on a wrong state without any test failing.
         ``inf`` disables this.
+    max_rejected_epochs : int
+        Longest run of consecutive RTS epochs that the LOM test (F-eq 18) rejects before the
+        pipeline starts again. A filter that lost its state (a late stamp in the eights, an
+        IMU stall) rejects every epoch afterwards while its covariance still looks fine; it
+        must not stay "ready". 0 disables this.
     """
 
-    def __init__(self, config: FusionConfig, max_coast_s: float = math.inf) -> None:
+    def __init__(
+        self, config: FusionConfig, max_coast_s: float = math.inf, max_rejected_epochs: int = 0
+    ) -> None:
         self.config = config
         self.max_coast_s = float(max_coast_s)
+        self.max_rejected_epochs = int(max_rejected_epochs)
+        self._rejected_run = 0
         self.pipeline = FusionPipeline(config)
         self.received: Counter[str] = Counter()
         self.boundary_rejected: Counter[str] = Counter()
@@ -107,19 +116,27 @@ class FusionSession:
         return self._watch(self.pipeline.flush())
 
     def _watch(self, outputs: list[FusionOutput]) -> list[FusionOutput]:
-        """Restart the pipeline after an RTS outage longer than ``max_coast_s``."""
+        """Restart the pipeline after a long RTS outage or a long run of rejected epochs."""
         for out in outputs:
             if out.update is not None:
                 self._last_update_s = out.t_s
+                self._rejected_run = self._rejected_run + 1 if out.update.lom_rejected else 0
         if (outputs and outputs[-1].phase == "coasting"
                 and outputs[-1].t_s - self._last_update_s > self.max_coast_s):
-            self._earlier_rejected.update(self.pipeline.rejected)
-            self._earlier_rejected["realign_after_rts_outage"] += 1
-            self._earlier_updates += int(self.pipeline.accepted.get("rts", 0))
-            self.pipeline = FusionPipeline(self.config)
-            self._last_update_s = -math.inf
-            self.realignments += 1
+            self._restart("realign_after_rts_outage")
+        elif 0 < self.max_rejected_epochs <= self._rejected_run:
+            self._restart("realign_after_rejected_epochs")
         return outputs
+
+    def _restart(self, reason: str) -> None:
+        """Start the pipeline again (static start, initialisation motion), keeping the counts."""
+        self._earlier_rejected.update(self.pipeline.rejected)
+        self._earlier_rejected[reason] += 1
+        self._earlier_updates += int(self.pipeline.accepted.get("rts", 0))
+        self.pipeline = FusionPipeline(self.config)
+        self._last_update_s = -math.inf
+        self._rejected_run = 0
+        self.realignments += 1
 
     def rejected(self) -> dict[str, int]:
         """All rejections (and events) so far by reason: the boundary's and the pipeline's."""

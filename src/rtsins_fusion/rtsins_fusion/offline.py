@@ -144,7 +144,8 @@ def process_bag(
     except ValueError as exc:
         raise OfflineError(str(exc)) from exc
     settings, _ = fusion_parameters.split(params)
-    session = FusionSession(config, float(settings["max_coast_s"]))
+    session = FusionSession(config, float(settings["max_coast_s"]),
+                            int(settings["max_rejected_epochs"]))
     result = OfflineResult()
     store = smartpole_typestore()
     out_dir.mkdir(parents=True, exist_ok=True)

@@ -58,7 +58,8 @@ class FusionNode(Node):
                   for name in fusion_parameters.all_defaults()}
         self.settings, _ = fusion_parameters.split(values)
         self.config = fusion_parameters.fusion_config(values)
-        self.session = FusionSession(self.config, float(self.settings["max_coast_s"]))
+        self.session = FusionSession(self.config, float(self.settings["max_coast_s"]),
+                                     int(self.settings["max_rejected_epochs"]))
         s = self.settings
         reliability = {"reliable": ReliabilityPolicy.RELIABLE,
                        "best_effort": ReliabilityPolicy.BEST_EFFORT}.get(s["input_reliability"])
@@ -141,6 +142,9 @@ class FusionNode(Node):
         if "realign_after_rts_outage" in self._pending_rejections:
             text += (f" (no RTS update for more than max_coast_s = "
                      f"{self.settings['max_coast_s']} s: the filter re-aligns)")
+        if "realign_after_rejected_epochs" in self._pending_rejections:
+            text += (f" ({self.settings['max_rejected_epochs']} RTS epochs in a row rejected "
+                     f"by the LOM test: the filter lost its state and re-aligns)")
         self.get_logger().warning(f"bad input: {text}")
         self._pending_rejections.clear()
         self._last_rejection_log_s = time.monotonic()
