@@ -186,3 +186,19 @@ def test_pole_tilt_from_orientation() -> None:
     q_yaw = np.array([0, 0, math.sin(0.7), math.cos(0.7)])
     assert pole_tilt_rad(q_yaw, axis) == pytest.approx(0.0, abs=1e-12)
     assert math.isnan(pole_tilt_rad(np.zeros(4), axis))
+
+
+def test_settle_counts_from_the_trigger_not_from_late_epochs() -> None:
+    """Epochs arrive 0.6 s late (reorder buffer): none before trigger + settle is averaged."""
+    trigger_s = 100.0
+    rng = np.random.default_rng(3)
+    # the first epoch to arrive after the press is stamped 0.6 s before it
+    samples = [sample(trigger_s - 0.6 + k / RATE_HZ, TIP_M + rng.normal(0, SIGMA_M / 4, 3))
+               for k in range(80)]
+    late = feed(StaticPointAverager(CONFIG, started_s=0.0, trigger_stamp_s=trigger_s), samples)
+    result = late[0]
+    assert result is not None
+    assert result.start_s >= trigger_s + CONFIG.settle_s
+    # without the trigger stamp the window would start before the press
+    early = feed(StaticPointAverager(CONFIG, started_s=0.0), samples)[0]
+    assert early is not None and early.start_s < trigger_s

@@ -123,11 +123,18 @@ class StaticPointAverager:
         Window, stillness and timeout.
     started_s : float
         Time of the trigger on the caller's clock (used only for the timeout).
+    trigger_stamp_s : float, optional
+        Time of the trigger on the clock of the epochs' stamps. The settle time counts from
+        it, not from the first epoch that arrives: the fusion delivers epochs with a delay
+        (its reorder buffer), so the first to arrive may predate the press and its jolt.
     """
 
-    def __init__(self, config: StaticConfig, started_s: float) -> None:
+    def __init__(
+        self, config: StaticConfig, started_s: float, trigger_stamp_s: float = -math.inf
+    ) -> None:
         self.config = config
         self.started_s = started_s
+        self.trigger_stamp_s = trigger_stamp_s
         self._window: deque[TipSample] = deque()
         self._first_s: float | None = None
         self._last_s: float | None = None
@@ -157,7 +164,7 @@ class StaticPointAverager:
         """
         self.samples_seen += 1
         if self._first_s is None:
-            self._first_s = sample.t_s
+            self._first_s = max(sample.t_s, self.trigger_stamp_s)
         if sample.t_s < self._first_s + self.config.settle_s:
             return None
         if self._last_s is not None:

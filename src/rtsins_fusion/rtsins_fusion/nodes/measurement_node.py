@@ -237,7 +237,8 @@ class MeasurementNode(Node):
                 f"window_s {config.window_s:g} s plus settle_s {config.settle_s:g} s does not "
                 f"fit in the timeout of {config.timeout_s:g} s"
             )
-        averager = StaticPointAverager(config, self._now_s())
+        now_s = self._now_s()  # the node's clock is the fusion stamps' clock (or sim time)
+        averager = StaticPointAverager(config, now_s, trigger_stamp_s=now_s)
         self._pending = PendingPoint(averager, label, future)
         self.get_logger().info(
             f"measuring point {self.log.next_id}: hold the pole still for {config.window_s:g} s"
