@@ -102,7 +102,15 @@ class ImuDriverNode(Node):
             msg.orientation_covariance = self._orientation_unavailable
         msg.angular_velocity_covariance = self._gyro_cov
         msg.linear_acceleration_covariance = self._accel_cov
-        self.pub.publish(msg)
+        # Ctrl-C shuts the context down before destroy_node stops the reader thread
+        if not self.context.ok():
+            return
+        try:
+            self.pub.publish(msg)
+        except Exception:
+            if self.context.ok():
+                raise
+            return
         self.published += 1
 
     def _publish_diagnostics(self) -> None:

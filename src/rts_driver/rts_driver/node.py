@@ -93,7 +93,14 @@ class RtsDriverNode(Node):
         self.driver.start()
 
     def _publish(self, obs: Observation) -> None:
-        self.obs_pub.publish(observation_msg(obs, self.config.frame_id))
+        # Ctrl-C shuts the context down before destroy_node stops the tracking thread
+        if not self.context.ok():
+            return
+        try:
+            self.obs_pub.publish(observation_msg(obs, self.config.frame_id))
+        except Exception:
+            if self.context.ok():
+                raise
 
     def _publish_diagnostics(self) -> None:
         status = self.driver.status()
