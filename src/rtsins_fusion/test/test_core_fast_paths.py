@@ -12,11 +12,19 @@ import pytest
 
 from rtsins_fusion.core import observations as obs
 from rtsins_fusion.core import testing as tst
+from rtsins_fusion.core.alignment import StaticDetector
 from rtsins_fusion.core.frames import exp_so3, matrix_to_quaternion, quaternion_to_matrix, skew
 from rtsins_fusion.core.pipeline import rts_measurement, rts_update
 from rtsins_fusion.core.simulation import Scenario, default_p0, init_from_truth, truth_at
 from rtsins_fusion.core.strapdown import mechanize
-from rtsins_fusion.core.tip import pole_axis, tilt_angle, tilt_angle_one, tip_point, tip_point_one
+from rtsins_fusion.core.tip import (
+    level,
+    pole_axis,
+    tilt_angle,
+    tilt_angle_one,
+    tip_point,
+    tip_point_one,
+)
 from rtsins_fusion.core.types import RtsObservation
 
 TOL = 1e-12
@@ -191,3 +199,23 @@ def test_rts_measurement_sigmas_given_default_and_without_distance():
     ob2 = RtsObservation(1.0, 0.5, 1.3, math.nan, False)
     p2, sig2 = rts_measurement(ob2, cfg)
     assert math.isnan(p2[2]) and math.isnan(sig2[0]) and sig2.shape == (3,)
+
+
+@pytest.mark.parametrize("window_s", [1.0, 4.0])
+def test_static_detector_window_equals_a_list_of_samples(window_s):
+    # 4 s at 400 Hz is more than the initial buffer: it is compacted and grown on the way
+    det = StaticDetector(window_s, 0.05, 0.01)
+    rng = np.random.default_rng(7)
+    kept: list[tuple[float, np.ndarray, np.ndarray]] = []
+    for k in range(3000):
+        t = k / 400.0
+        g, a = rng.normal(size=3) * 1e-3, np.array([0.0, 0.0, -9.81]) + rng.normal(size=3) * 0.02
+        det.add(t, g, a)
+        kept = [x for x in kept if not x[0] < t - window_s] + [(t, g, a)]
+        if k % 97 == 0 or k > 2990:
+            G, A = np.array([x[1] for x in kept]), np.array([x[2] for x in kept])
+            assert det.static() == bool(len(kept) >= 3 and np.all(A.std(axis=0) < 0.05)
+                                        and np.all(G.std(axis=0) < 0.01))
+            roll, pitch, bg = det.leveling()
+            assert (roll, pitch) == level(np.mean(A, axis=0))
+            assert np.array_equal(bg, np.mean(G, axis=0))

@@ -27,25 +27,48 @@ from rtsins_fusion.core.tip import level
 
 
 class StaticDetector:
-    """Sliding window over IMU samples: is the pole at rest, and what does leveling give."""
+    """Sliding window over IMU samples: is the pole at rest, and what does leveling give.
+
+    The samples live in two preallocated (capacity, 3) buffers; the window is the contiguous
+    slice ``[start, end)``, so the statistics read it in place (the same chronological
+    (n, 3) array a conversion of the samples would give) instead of converting every sample.
+    """
 
     def __init__(self, window_s: float, accel_tol_m_s2: float, gyro_tol_rad_s: float) -> None:
         self.window_s = window_s
         self.accel_tol = accel_tol_m_s2
         self.gyro_tol = gyro_tol_rad_s
         self._t: deque[float] = deque()
-        self._g: deque[np.ndarray] = deque()
-        self._a: deque[np.ndarray] = deque()
+        self._g = np.empty((1024, 3))
+        self._a = np.empty((1024, 3))
+        self._start = 0
+        self._end = 0
 
     def add(self, t_s: float, gyro: np.ndarray, accel: np.ndarray) -> None:
         """Append a sample and drop those older than the window."""
+        if self._end == self._g.shape[0]:
+            self._make_room()
         self._t.append(t_s)
-        self._g.append(gyro)
-        self._a.append(accel)
+        self._g[self._end] = gyro
+        self._a[self._end] = accel
+        self._end += 1
         while self._t and self._t[0] < t_s - self.window_s:
             self._t.popleft()
-            self._g.popleft()
-            self._a.popleft()
+            self._start += 1
+
+    def _make_room(self) -> None:
+        """Move the window to the front of the buffers; double them if it fills them."""
+        n = self._end - self._start
+        cap = self._g.shape[0] * (2 if n > self._g.shape[0] // 2 else 1)
+        for name in ("_g", "_a"):
+            buf = np.empty((cap, 3))
+            buf[:n] = getattr(self, name)[self._start : self._end]
+            setattr(self, name, buf)
+        self._start, self._end = 0, n
+
+    def _window(self) -> tuple[np.ndarray, np.ndarray]:
+        """Gyro and accel samples of the window, (n, 3) each, oldest first (views)."""
+        return self._g[self._start : self._end], self._a[self._start : self._end]
 
     def full(self) -> bool:
         """The window spans (almost) its length."""
@@ -55,16 +78,16 @@ class StaticDetector:
         """Per-axis standard deviations of accel and gyro below their tolerances."""
         if len(self._t) < 3:
             return False
-        a = np.array(self._a)
-        g = np.array(self._g)
+        g, a = self._window()
         return bool(
             np.all(a.std(axis=0) < self.accel_tol) and np.all(g.std(axis=0) < self.gyro_tol)
         )
 
     def leveling(self) -> tuple[float, float, np.ndarray]:
         """Roll, pitch (rad) and gyro bias (rad/s) from the window means."""
-        roll, pitch = level(np.mean(np.array(self._a), axis=0))
-        return roll, pitch, np.mean(np.array(self._g), axis=0)
+        g, a = self._window()
+        roll, pitch = level(np.mean(a, axis=0))
+        return roll, pitch, np.mean(g, axis=0)
 
 
 def imu_noise(config: FusionConfig) -> ImuNoise:
