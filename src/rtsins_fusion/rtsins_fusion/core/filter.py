@@ -324,8 +324,8 @@ class BatchEKF:
                                 dt, dt, dt)
         # P <- sym(T P T^T) + Q dt through preallocated buffers (no per-sample arrays)
         P = self._p_one()  # the diagonal view below needs it contiguous
-        np.matmul(T, P, out=self._TP)
-        np.matmul(self._TP, T.T, out=self._TPT)
+        np.dot(T, P, out=self._TP)  # np.dot: the same BLAS product, less call overhead
+        np.dot(self._TP, T.T, out=self._TPT)
         np.add(self._TPT, self._TPT.T, out=P)
         P *= 0.5
         P.ravel()[:: N_STATES + 1] += self._q_diag * dt
