@@ -129,12 +129,7 @@ def bench_latency(params_file: Path, rts_latency_s: float = RTS_LATENCY_S) -> di
                     latencies.append((now - published[keys[i]]) * 1e3)
 
         node.create_subscription(Odometry, "/fusion/odometry", on_odometry, qos)
-        try:  # as the fusion node: the events executor delivers with less delay
-            from rclpy.experimental import EventsExecutor
-
-            executor = EventsExecutor(context=context)
-        except ImportError:
-            executor = SingleThreadedExecutor(context=context)
+        executor = SingleThreadedExecutor(context=context)
         executor.add_node(node)
         spinner = threading.Thread(target=executor.spin, daemon=True)
         spinner.start()

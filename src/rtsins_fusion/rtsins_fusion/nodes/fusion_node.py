@@ -40,7 +40,7 @@ from rtsins_fusion.graph_topics import (
     TIP_TOPIC,
 )
 from rtsins_fusion.nodes.node_runner import run_node
-from rtsins_fusion.nodes.output_messages import iter_output_messages
+from rtsins_fusion.nodes.output_messages import output_records
 from rtsins_msgs.msg import FilterStatus, RtsObservation
 
 OUTPUT_DEPTH = 100
@@ -122,8 +122,8 @@ class FusionNode(Node):
             self.callback_errors += 1
             self.get_logger().error(f"input dropped, the core raised {type(exc).__name__}: {exc}")
             return
-        for out in outputs:
-            self._publish(out)
+        if outputs:
+            self._publish(outputs)
         for reason, n in self.session.new_rejections().items():
             if reason in OBSERVATION_REASONS or reason in EXPECTED_REASONS:
                 continue  # normal operation: in /fusion/status and the diagnostics
@@ -150,14 +150,20 @@ class FusionNode(Node):
         self._last_rejection_log_s = time.monotonic()
 
     # --- outputs ---------------------------------------------------------------------------
-    def _publish(self, out: FusionOutput) -> None:
-        self._track_phase(out)
-        # each message leaves as soon as it is built: odometry first, no timer in between
-        for topic, msg in iter_output_messages(out, self.settings, self.config.model,
-                                               self.session.counters()):
-            self.publishers_by_topic[topic].publish(msg)
-        self.last_output = out
-        self.published += 1
+    def _publish(self, outputs: list[FusionOutput]) -> None:
+        # serialized directly (output_records: the bytes of output_messages, and what offline
+        # writes), all outputs of one input at once; each leaves in stamp order, no timer in
+        # between: an RTS epoch's odometry goes out in the callback that made it due
+        counters = self.session.counters()
+        records = output_records(outputs, [counters] * len(outputs), self.settings,
+                                 self.config.model)
+        publishers = self.publishers_by_topic
+        for out, messages in zip(outputs, records, strict=True):
+            self._track_phase(out)
+            for topic, data in messages:
+                publishers[topic].publish(data)
+            self.last_output = out
+            self.published += 1
 
     def _track_phase(self, out: FusionOutput) -> None:
         if out.phase == self.phase:
