@@ -6,10 +6,20 @@ older than the newest stamp by ``reorder_buffer_s``. An RTS observation is held 
 IMU sample that covers its stamp is released, so the prediction interval is cut exactly at
 the measurement's stamp with that sample (F-eq 7). Bad inputs are counted by reason in
 ``rejected`` and dropped; they never reach the state.
+
+An RTS epoch does not wait for the buffer when the inputs arrive in stamp order per topic
+(what DDS delivers from one publisher): as soon as the IMU sample that covers it (the first
+one with a later stamp) has arrived, everything up to that sample is released, and the
+epoch's output comes out of the same ``add_*`` call. IMU samples without a waiting RTS epoch
+still wait for the buffer. Once an input arrives out of order within its topic (or behind
+such an early release, inside the buffer), early releases stop until the stamps have been
+in order again for ``reorder_buffer_s``: then the buffer alone decides, as without them.
+The processing order, and so every output, is the same either way.
 """
 
 from __future__ import annotations
 
+import bisect
 import heapq
 import math
 from collections import Counter
@@ -154,6 +164,10 @@ class FusionPipeline:
         self._released_s = -math.inf
         self._last_imu_t: float | None = None
         self._pending_rts: list[RtsObservation] = []
+        # stamps of RTS epochs whose covering IMU sample is not released yet (sorted)
+        self._rts_waiting: list[float] = []
+        self._newest_by_kind = [-math.inf, -math.inf]  # IMU, RTS: per-topic arrival order
+        self._in_order_since_s = math.nan  # newest stamp at the last out-of-order arrival
         self._static = StaticDetector(c.static_window_s, c.static_accel_tol_m_s2,
                                       c.static_gyro_tol_rad_s)
         self._leveled: tuple[float, float, np.ndarray] | None = None
@@ -203,7 +217,7 @@ class FusionPipeline:
         """Release everything buffered (end of data)."""
         out: list[FusionOutput] = []
         while self._heap:
-            out += self._release(heapq.heappop(self._heap))
+            out += self._pop_release()
         return out
 
     @property
@@ -213,17 +227,57 @@ class FusionPipeline:
 
     # ------------------------------------------------------------------ buffer
     def _push(self, t_s: float, kind: int, item: object, name: str) -> list[FusionOutput]:
+        buffer_s = self.config.reorder_buffer_s
         if t_s < self._released_s:
             # older than what was already processed: beyond the allowed lag
+            if t_s >= self._newest_s - buffer_s:
+                # within the buffer: behind an early release, so no more of those for now
+                self._in_order_since_s = self._newest_s
             self.rejected[f"{name}_stale"] += 1
             return []
+        if t_s < self._newest_by_kind[kind]:
+            self._in_order_since_s = self._newest_s  # out of order within its topic
+        else:
+            self._newest_by_kind[kind] = t_s
         heapq.heappush(self._heap, (t_s, kind, next(self._seq), item))
-        self._newest_s = max(self._newest_s, t_s)
+        if t_s > self._newest_s:
+            self._newest_s = t_s
+        if self._in_order_since_s != self._in_order_since_s:  # NaN: the first input
+            self._in_order_since_s = t_s
+        limit = self._newest_s - buffer_s
+        if kind == 1:
+            bisect.insort(self._rts_waiting, t_s)
+        waiting = self._rts_waiting
+        if (waiting and (kind == 1 or waiting[0] < t_s)
+                and self._newest_s - self._in_order_since_s >= buffer_s):
+            limit = max(limit, self._covering_cut())
         out: list[FusionOutput] = []
-        horizon = self._newest_s - self.config.reorder_buffer_s
-        while self._heap and self._heap[0][0] <= horizon:
-            out += self._release(heapq.heappop(self._heap))
+        while self._heap and self._heap[0][0] <= limit:
+            out += self._pop_release()
         return out
+
+    def _covering_cut(self) -> float:
+        """Stamp of the newest arrived IMU sample that covers a waiting RTS epoch (or -inf).
+
+        The IMU sample that covers an epoch is the first one after it in release order (the
+        first with a later stamp); an epoch without one keeps waiting.
+        """
+        imu_t = sorted(entry[0] for entry in self._heap if entry[1] == 0)
+        cut = -math.inf
+        for t_rts in self._rts_waiting:
+            i = bisect.bisect_right(imu_t, t_rts)
+            if i == len(imu_t):
+                break
+            cut = imu_t[i]
+        return cut
+
+    def _pop_release(self) -> list[FusionOutput]:
+        entry = heapq.heappop(self._heap)
+        if entry[1] == 0:
+            waiting = self._rts_waiting
+            while waiting and waiting[0] < entry[0]:
+                del waiting[0]  # its covering IMU sample is being released
+        return self._release(entry)
 
     def _release(self, entry: tuple[float, int, int, object]) -> list[FusionOutput]:
         t_s, kind, _, item = entry
