@@ -25,8 +25,13 @@ from pathlib import Path
 import numpy as np
 
 from rtsins_fusion.core.frames import GON_TO_RAD, euler_to_matrix, frd_to_flu, matrix_to_quaternion
-from rtsins_fusion.core.simulation import Scenario, draw_errors, euler_angles, synth_imu
-from rtsins_fusion.core.strapdown import gravity_l
+from rtsins_fusion.core.simulation import (
+    Scenario,
+    draw_errors,
+    euler_angles,
+    stencil_kinematics,
+    synth_imu,
+)
 
 #: kinds of button presses of a plan
 POINT, PATH_START, PATH_STOP = "point", "path_start", "path_stop"
@@ -161,16 +166,7 @@ def truth_at(plan: DemoPlan, t: np.ndarray, h_s: float = 1e-3) -> DemoTruth:
     tip_b = scn.tip_vector_m
     # IMU position relative to the tip at the centre keeps the differences well conditioned
     rel = tip - tip[:, 2:3] - np.einsum("nkij,j->nki", Cs, tip_b)
-    d1 = np.array([1.0, -8.0, 0.0, 8.0, -1.0]) / (12.0 * h_s)
-    d2 = np.array([-1.0, 16.0, -30.0, 16.0, -1.0]) / (12.0 * h_s * h_s)
-    C = Cs[:, 2]
-    C_dot = np.einsum("k,nkij->nij", d1, Cs)
-    W = np.einsum("nji,njk->nik", C, C_dot)  # C^T C_dot = [omega]x
-    omega = 0.5 * np.stack([W[:, 2, 1] - W[:, 1, 2], W[:, 0, 2] - W[:, 2, 0],
-                            W[:, 1, 0] - W[:, 0, 1]], axis=-1)
-    v = np.einsum("k,nki->ni", d1, rel)
-    a = np.einsum("k,nki->ni", d2, rel)
-    f_b = np.einsum("nji,nj->ni", C, a - gravity_l(scn.gravity_m_s2))
+    C, omega, v, f_b, _ = stencil_kinematics(Cs, rel, h_s, scn.gravity_m_s2)
     r = tip[:, 2] + rel[:, 2]
     # the pole's axis is the line prism -> tip (the IMU sits off it)
     axis_b = tip_b - np.array(scn.lever_arm_m)

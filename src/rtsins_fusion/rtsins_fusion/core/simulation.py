@@ -147,6 +147,41 @@ def _attitude(scn: Scenario, t: np.ndarray) -> np.ndarray:
     return euler_to_matrix(*euler_angles(scn, t))
 
 
+def stencil_kinematics(
+    Cs: np.ndarray, rel_m: np.ndarray, h_s: float, gravity_m_s2: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Attitude, body rate, velocity and specific force from a 5-point stencil in time.
+
+    Parameters
+    ----------
+    Cs : (n, 5, 3, 3) array
+        Body-to-l rotations at t - 2h, t - h, t, t + h, t + 2h.
+    rel_m : (n, 5, 3) array
+        IMU positions (relative to any point fixed over the stencil) at the same times.
+    h_s : float
+        Stencil step, s.
+    gravity_m_s2 : float
+        Gravity magnitude for the specific force f = C^T (a - g) (F-eq 2).
+
+    Returns
+    -------
+    C, omega_b_rad_s, v_m_s, f_b_m_s2, d1
+        Rotation at t, body rate, velocity, specific force (4th-order central differences)
+        and the first-derivative weights (for further velocities).
+    """
+    d1 = np.array([1.0, -8.0, 0.0, 8.0, -1.0]) / (12.0 * h_s)
+    d2 = np.array([-1.0, 16.0, -30.0, 16.0, -1.0]) / (12.0 * h_s * h_s)
+    C = Cs[:, 2]
+    C_dot = np.einsum("k,nkij->nij", d1, Cs)
+    W = np.einsum("nji,njk->nik", C, C_dot)  # C^T C_dot = [omega]x
+    omega = 0.5 * np.stack([W[:, 2, 1] - W[:, 1, 2], W[:, 0, 2] - W[:, 2, 0],
+                            W[:, 1, 0] - W[:, 0, 1]], axis=-1)
+    v = np.einsum("k,nki->ni", d1, rel_m)
+    a = np.einsum("k,nki->ni", d2, rel_m)
+    f_b = np.einsum("nji,nj->ni", C, a - gravity_l(gravity_m_s2))
+    return C, omega, v, f_b, d1
+
+
 def truth_at(scn: Scenario, t: np.ndarray, h_s: float = 1e-3) -> Truth:
     """Truth at times t from the analytic trajectory (4th-order central differences)."""
     t = np.asarray(t, dtype=float)
@@ -157,16 +192,7 @@ def truth_at(scn: Scenario, t: np.ndarray, h_s: float = 1e-3) -> Truth:
     gp = np.array(scn.ground_point_m)
     # positions relative to the tip keep the differences well conditioned
     rel = -np.einsum("nkij,j->nki", Cs, tip_b)
-    d1 = np.array([1.0, -8.0, 0.0, 8.0, -1.0]) / (12.0 * h_s)
-    d2 = np.array([-1.0, 16.0, -30.0, 16.0, -1.0]) / (12.0 * h_s * h_s)
-    C = Cs[:, 2]
-    C_dot = np.einsum("k,nkij->nij", d1, Cs)
-    W = np.einsum("nji,njk->nik", C, C_dot)  # C^T C_dot = [omega]x
-    omega = 0.5 * np.stack([W[:, 2, 1] - W[:, 1, 2], W[:, 0, 2] - W[:, 2, 0],
-                            W[:, 1, 0] - W[:, 0, 1]], axis=-1)
-    v = np.einsum("k,nki->ni", d1, rel)
-    a = np.einsum("k,nki->ni", d2, rel)
-    f_b = np.einsum("nji,nj->ni", C, a - gravity_l(scn.gravity_m_s2))
+    C, omega, v, f_b, d1 = stencil_kinematics(Cs, rel, h_s, scn.gravity_m_s2)
     r = gp + rel[:, 2]
     prism_rel = np.einsum("nkij,j->nki", Cs, lever_b)
     return Truth(
