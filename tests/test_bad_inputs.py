@@ -14,12 +14,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-import yaml
 
 from rtsins_fusion.bagio.input_bag import input_events, write_input_bag
 from rtsins_fusion.bagio.reading import read_topics
 from rtsins_fusion.core.simulation import Scenario, simulate_run
-from rtsins_fusion.fusion_parameters import read_parameters_file
+from rtsins_fusion.fusion_parameters import read_parameters_file, write_parameters_file
 from rtsins_fusion.graph_profile import resolve_file
 from rtsins_fusion.offline import process_bag
 
@@ -34,9 +33,7 @@ def domain_env() -> dict[str, str]:
 def write_params(tmp: Path) -> Path:
     params = read_parameters_file(resolve_file("pkg://rtsins_fusion/config/fusion.yaml"))
     params["gravity_m_s2"] = Scenario().gravity_m_s2
-    path = tmp / "fusion_test.yaml"
-    path.write_text(yaml.safe_dump({"/**": {"ros__parameters": params}}))
-    return path
+    return write_parameters_file(tmp / "fusion_test.yaml", params)
 
 
 def faulty_bag(path: Path) -> None:

@@ -13,12 +13,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-import yaml
 
 from rtsins_fusion.bagio.input_bag import write_simulated_bag
 from rtsins_fusion.bagio.reading import read_topics
 from rtsins_fusion.core.simulation import Scenario
-from rtsins_fusion.fusion_parameters import read_parameters_file
+from rtsins_fusion.fusion_parameters import read_parameters_file, write_parameters_file
 from rtsins_fusion.graph_profile import resolve_file
 from rtsins_fusion.nodes.conversions import stamp_to_ns
 from rtsins_fusion.offline import process_bag
@@ -35,9 +34,7 @@ def write_test_params(tmp_path: Path) -> Path:
     """The shipped fusion.yaml with the simulation's gravity."""
     params = read_parameters_file(resolve_file("pkg://rtsins_fusion/config/fusion.yaml"))
     params["gravity_m_s2"] = Scenario().gravity_m_s2
-    path = tmp_path / "fusion_test.yaml"
-    path.write_text(yaml.safe_dump({"/**": {"ros__parameters": params}}))
-    return path
+    return write_parameters_file(tmp_path / "fusion_test.yaml", params)
 
 
 def launch_replay(bag: Path, params: Path, record: Path, *extra: str) -> str:

@@ -28,10 +28,8 @@ import threading
 import time
 from pathlib import Path
 
-import yaml
-
 from rtsins_fusion.bagio.input_bag import write_simulated_bag
-from rtsins_fusion.fusion_parameters import read_parameters_file
+from rtsins_fusion.fusion_parameters import read_parameters_file, write_parameters_file
 from rtsins_fusion.graph_profile import resolve_file
 
 OFFLINE_RUNS = 3
@@ -46,9 +44,7 @@ def _params_file(directory: Path) -> tuple[Path, dict]:
 
     params = read_parameters_file(resolve_file("pkg://rtsins_fusion/config/fusion.yaml"))
     params["gravity_m_s2"] = Scenario().gravity_m_s2
-    path = directory / "fusion_bench.yaml"
-    path.write_text(yaml.safe_dump({"/**": {"ros__parameters": params}}))
-    return path, params
+    return write_parameters_file(directory / "fusion_bench.yaml", params), params
 
 
 def bench_offline(directory: Path, params: dict) -> dict:

@@ -137,6 +137,15 @@ def read_parameters_file(path: Path, node_name: str = NODE_NAME) -> dict[str, An
     return out
 
 
+def write_parameters_file(path: Path, params: dict[str, Any]) -> Path:
+    """Write ``params`` as a ROS 2 parameter file for every node (``/**``); return ``path``.
+
+    The counterpart of :func:`read_parameters_file` (tests, benchmarks, offline runs).
+    """
+    path.write_text(yaml.safe_dump({"/**": {"ros__parameters": params}}))
+    return path
+
+
 def _flatten(d: dict[str, Any], prefix: str = "") -> dict[str, Any]:
     """Nested parameter mappings to dotted names, as ROS 2 reads a parameter file."""
     out: dict[str, Any] = {}
