@@ -32,6 +32,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from rtsins_fusion.core import kernels
 from rtsins_fusion.core.pipeline import FusionPipeline
 from rtsins_fusion.core.simulation import Scenario, monte_carlo, simulate_run
 
@@ -154,8 +155,15 @@ def reference() -> dict[str, np.ndarray]:
         return {k: z[k] for k in z.files}
 
 
+@pytest.mark.parametrize("compiled", [True, False], ids=["kernel", "numpy"])
 @pytest.mark.parametrize("case", sorted(CASES))
-def test_core_numbers_unchanged(case: str, reference: dict[str, np.ndarray]) -> None:
+def test_core_numbers_unchanged(
+    case: str, compiled: bool, reference: dict[str, np.ndarray], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # both prediction paths: the compiled kernel and the numpy one kept for platforms without
+    if compiled and not kernels.ENABLED:
+        pytest.skip("numba is not available")
+    monkeypatch.setattr(kernels, "ENABLED", compiled)
     got = CASES[case]()
     assert set(got) == {k[len(case) + 1:] for k in reference if k.startswith(case + "_")}
     for k, v in got.items():

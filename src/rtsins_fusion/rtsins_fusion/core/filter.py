@@ -27,6 +27,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from rtsins_fusion.core import kernels
 from rtsins_fusion.core.frames import exp_so3, skew
 from rtsins_fusion.core.strapdown import mechanize
 
@@ -252,6 +253,9 @@ class BatchEKF:
         """
         if not (math.isfinite(dt_s) and dt_s > 0.0):
             raise FilterInputError(f"prediction interval must be positive and finite: {dt_s!r}")
+        if kernels.ENABLED and self.omega_ie_l is None:
+            self._predict_compiled(gyro_rad_s, accel_m_s2, dt_s)
+            return
         if self.n == 1 and self.omega_ie_l is None:
             g = np.asarray(gyro_rad_s, dtype=float).ravel().tolist()
             a = np.asarray(accel_m_s2, dtype=float).ravel().tolist()
@@ -281,6 +285,21 @@ class BatchEKF:
         P[:, self._diag, self._diag] += self._q_diag * dt_s
         self.P = P
         self.t_s += dt_s
+
+    def _predict_compiled(self, gyro: np.ndarray, accel: np.ndarray, dt: float) -> None:
+        """:meth:`predict` through the compiled kernel (:func:`kernels.predict_members`)."""
+        g = np.asarray(gyro, dtype=float)
+        a = np.asarray(accel, dtype=float)
+        n = self._x.shape[0]
+        if g.ndim == 1:
+            g, a = g.reshape(1, -1), a.reshape(1, -1)
+        if g.shape != a.shape or g.shape[1:] != (3,) or g.shape[0] not in (1, n):
+            raise FilterInputError(f"IMU sample must be 3-vectors, (3,) or ({n}, 3)")
+        if not (self.P.flags.c_contiguous and self.P.flags.writeable):
+            self.P = np.array(self.P, dtype=float, order="C")
+        if not kernels.predict_members(self._x, self.P, g, a, dt, self.g_l, self._q_diag):
+            raise FilterInputError("IMU sample is not finite")
+        self.t_s += dt
 
     def _predict_one(self, gyro: list[float], accel: list[float], dt: float) -> None:
         """The same step as the batched path for N = 1, in plain floats (the hot path).

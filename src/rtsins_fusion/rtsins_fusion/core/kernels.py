@@ -1,0 +1,143 @@
+"""Compiled prediction step of the error-state EKF (F-eq 2, 5-7), numba where it exists.
+
+One function, :func:`predict_members`, does what :meth:`BatchEKF.predict` does without earth
+rotation, for every member of a batch, in place on the filter's buffers: the strapdown step
+(F-eq 2: attitude by the exact exponential of the rate, the mean attitude rotating the
+specific force, trapezoidal position) and ``P <- T P T^T + Q tau`` with ``T = I + A``,
+``A = F tau`` (F-eq 5-7). ``T P T^T`` is formed as ``P + A P + (A P)^T + A P A^T`` on the
+sparsity of ``A`` (rows 0-8 only: ``-C tau`` in the attitude/gyro-bias and velocity/accel-bias
+blocks, ``-[f_l]x tau`` in velocity/attitude, ``I tau`` in position/velocity), about 1,500
+multiply-adds instead of the 6,750 of two dense 15 x 15 products.
+
+The same equations as the numpy paths of :mod:`rtsins_fusion.core.filter`, to rounding
+(test_core_kernels; the regression test holds all results within 1e-9 either way).
+Without numba (``SMARTPOLE_NO_NUMBA=1``, or a platform without wheels) :data:`ENABLED` is
+False and the filter keeps its numpy paths.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+
+import numpy as np
+
+try:  # numba is a requirement; the numpy paths stay for platforms without it
+    if os.environ.get("SMARTPOLE_NO_NUMBA", "") not in ("", "0"):
+        raise ImportError("disabled by SMARTPOLE_NO_NUMBA")
+    from numba import njit
+except ImportError:  # pragma: no cover - exercised with SMARTPOLE_NO_NUMBA=1
+    njit = None
+
+#: True when the compiled kernel is used (tests may switch it off to check the numpy paths).
+ENABLED = njit is not None
+
+
+def _predict_members(
+    x: np.ndarray, P: np.ndarray, gyro: np.ndarray, accel: np.ndarray, dt: float,
+    g: np.ndarray, q: np.ndarray,
+) -> bool:
+    """Predict every member ``n`` of ``x`` (N, 24) and ``P`` (N, 15, 15) over ``dt``.
+
+    ``x`` rows are the filter buffer ``[C (9, row-major) | v | r | omega_b | ba | bg]``;
+    ``gyro`` and ``accel`` are (M, 3) raw samples with M = N (one per member) or M = 1 (one
+    for all); ``g`` the l-frame gravity (3,), ``q`` the PSD diagonal of Q / tau (15,).
+    Returns False, changing nothing, when a sample is not finite.
+    """
+    n_members = x.shape[0]
+    m = gyro.shape[0]
+    for k in range(m):
+        for i in range(3):
+            if not (math.isfinite(gyro[k, i]) and math.isfinite(accel[k, i])):
+                return False
+    c = np.empty(9)
+    e = np.empty(9)
+    cn = np.empty(9)
+    fl = np.empty(3)
+    ap = np.empty((9, 15))
+    b = np.empty((9, 9))
+    for n in range(n_members):
+        s = n if m > 1 else 0
+        xn = x[n]
+        pn = P[n]
+        for i in range(9):
+            c[i] = xn[i]
+        wx, wy, wz = gyro[s, 0] - xn[21], gyro[s, 1] - xn[22], gyro[s, 2] - xn[23]
+        fx, fy, fz = accel[s, 0] - xn[18], accel[s, 1] - xn[19], accel[s, 2] - xn[20]
+        # Exp([u]x) = I + a K + b K^2 (Rodrigues), K^2 = u u^T - th2 I
+        ux, uy, uz = wx * dt, wy * dt, wz * dt
+        th2 = ux * ux + uy * uy + uz * uz
+        if th2 < 1e-12:
+            sa, sb = 1.0 - th2 / 6.0, 0.5 - th2 / 24.0
+        else:
+            th = math.sqrt(th2)
+            sa, sb = math.sin(th) / th, (1.0 - math.cos(th)) / th2
+        d = 1.0 - sb * th2
+        bxy, bxz, byz = sb * ux * uy, sb * ux * uz, sb * uy * uz
+        e[0], e[1], e[2] = d + sb * ux * ux, bxy - sa * uz, bxz + sa * uy
+        e[3], e[4], e[5] = bxy + sa * uz, d + sb * uy * uy, byz - sa * ux
+        e[6], e[7], e[8] = bxz - sa * uy, byz + sa * ux, d + sb * uz * uz
+        for i in range(3):
+            for j in range(3):
+                cn[3 * i + j] = (c[3 * i] * e[j] + c[3 * i + 1] * e[3 + j]
+                                 + c[3 * i + 2] * e[6 + j])
+        # F-eq 2: the mean attitude rotates the specific force
+        for i in range(3):
+            fl[i] = 0.5 * ((c[3 * i] + cn[3 * i]) * fx + (c[3 * i + 1] + cn[3 * i + 1]) * fy
+                           + (c[3 * i + 2] + cn[3 * i + 2]) * fz)
+        for i in range(3):
+            v0 = xn[9 + i]
+            v1 = v0 + dt * (fl[i] + g[i])
+            xn[12 + i] = xn[12 + i] + 0.5 * dt * (v0 + v1)
+            xn[9 + i] = v1
+        for i in range(9):
+            xn[i] = cn[i]
+        xn[15], xn[16], xn[17] = wx, wy, wz
+        # A P for the rows of A that are not zero (0-8), F-eq 5-7 with the start attitude c
+        f0, f1, f2 = fl[0], fl[1], fl[2]
+        for j in range(15):
+            p0, p1, p2 = pn[0, j], pn[1, j], pn[2, j]
+            for i in range(3):
+                ci0, ci1, ci2 = c[3 * i], c[3 * i + 1], c[3 * i + 2]
+                ap[i, j] = -dt * (ci0 * pn[12, j] + ci1 * pn[13, j] + ci2 * pn[14, j])
+                ap[6 + i, j] = dt * pn[3 + i, j]
+                ba_part = ci0 * pn[9, j] + ci1 * pn[10, j] + ci2 * pn[11, j]
+                # -[f_l]x phi: rows (0, -f2, f1), (f2, 0, -f0), (-f1, f0, 0)
+                if i == 0:
+                    sk = -f2 * p1 + f1 * p2
+                elif i == 1:
+                    sk = f2 * p0 - f0 * p2
+                else:
+                    sk = -f1 * p0 + f0 * p1
+                ap[3 + i, j] = -dt * (sk + ba_part)
+        # A P A^T = A (A P)^T, rows and columns 0-8
+        for k in range(9):
+            a0, a1, a2 = ap[k, 0], ap[k, 1], ap[k, 2]
+            for i in range(3):
+                ci0, ci1, ci2 = c[3 * i], c[3 * i + 1], c[3 * i + 2]
+                b[i, k] = -dt * (ci0 * ap[k, 12] + ci1 * ap[k, 13] + ci2 * ap[k, 14])
+                b[6 + i, k] = dt * ap[k, 3 + i]
+                ba_part = ci0 * ap[k, 9] + ci1 * ap[k, 10] + ci2 * ap[k, 11]
+                if i == 0:
+                    sk = -f2 * a1 + f1 * a2
+                elif i == 1:
+                    sk = f2 * a0 - f0 * a2
+                else:
+                    sk = -f1 * a0 + f0 * a1
+                b[3 + i, k] = -dt * (sk + ba_part)
+        # P + AP + (AP)^T + A P A^T: symmetric by construction (P is)
+        for r in range(9):
+            for k in range(r, 9):
+                val = pn[r, k] + ap[r, k] + ap[k, r] + 0.5 * (b[r, k] + b[k, r])
+                pn[r, k] = val
+                pn[k, r] = val
+            for k in range(9, 15):
+                val = pn[r, k] + ap[r, k]
+                pn[r, k] = val
+                pn[k, r] = val
+        for k in range(15):
+            pn[k, k] += q[k] * dt
+    return True
+
+
+predict_members = njit(cache=True)(_predict_members) if ENABLED else _predict_members
