@@ -98,7 +98,12 @@ def test_bad_inputs_are_counted_and_never_reach_the_state(sim):
     assert r["imu_nonfinite"] == 2 and r["imu_stale"] == 1 and r["rts_stale"] == 1
     assert r["rts_nonfinite"] == 2 and r["rts_bad_geometry"] == 1 and r["rts_future"] == 1
     assert sum(r.values()) - r["rts_before_alignment"] == n_bad
-    assert np.allclose(out[-1].position_m, out_ref[-1].position_m, atol=1e-9)
+    # the same epochs and the same final state as the clean run (each RTS observation here
+    # comes after the IMU sample that covers it: the filter rewinds one sample for it)
+    last, last_ref = ([o for o in outs if o.update is not None][-1] for outs in (out, out_ref))
+    assert last.t_s == last_ref.t_s
+    np.testing.assert_allclose(last.position_m, last_ref.position_m, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(pl.filter.r, ref.filter.r, rtol=0, atol=1e-9)
 
 
 def test_duplicate_stamp_is_a_nonpositive_interval(sim):
@@ -194,3 +199,15 @@ def test_rts_without_imu_is_bounded_and_counted(sim):
     # what waits for the IMU is bounded by max_rts_lead_s, the rest is counted
     assert len(pl._pending_rts) + len(pl._heap) <= 12
     assert pl.rejected["rts_future"] >= 188
+
+
+def test_leveling_is_dropped_when_the_pole_moves_before_an_rts_epoch(sim):
+    """No RTS until the motion has started (4 s): roll and pitch of the static start are not
+    the pole's any more, so the bank must not start from them (it would 'align' wrongly)."""
+    late = dataclasses.replace(sim, rts=[o for o in sim.rts if o.t_s > 4.5])
+    pl = FusionPipeline(sim.scenario.fusion_config())
+    out = _feed(pl, late)
+    assert not any(o.ready for o in out)
+    assert pl.rejected["rts_before_alignment"] > 0
+    moving = [o.phase for o in out if 4.5 < o.t_s < 12.0]
+    assert moving and set(moving) == {"waiting"}

@@ -1,5 +1,13 @@
-"""FusionPipeline's release rule: an RTS epoch is processed as soon as the IMU sample covering
-its stamp has arrived (not after the reorder buffer), with the same outputs as before."""
+"""FusionPipeline's release rule: nothing waits while tracking; a late input rewinds.
+
+While tracking, every IMU sample is processed and output at once; an RTS epoch that arrives
+after the IMU samples that follow its stamp (a recorded bag's order: IMU 2 ms, RTS 30 ms after
+their stamps) rewinds the filter to its stamp and redoes those samples. Checked here against
+the buffered rule (every input waits for its covering sample or ``reorder_buffer_s``): in
+stamp order every output is the same; in a bag's order every epoch's output, the final state
+and the counters are the same, and the outputs in between are the filter's state at their
+stamp with the epochs that had arrived by then.
+"""
 
 from __future__ import annotations
 
@@ -15,11 +23,11 @@ from rtsins_fusion.core.simulation import Scenario, simulate_run
 from rtsins_fusion.core.types import FusionOutput, ImuSample
 
 
-class BufferOnlyPipeline(FusionPipeline):
-    """The release rule before: every input waits for ``reorder_buffer_s``."""
+class BufferedPipeline(FusionPipeline):
+    """The rule before: while tracking, inputs wait as in the other phases (no rewinds)."""
 
-    def _covering_cut(self) -> float:
-        return -math.inf
+    def _tracking_one(self) -> bool:
+        return False
 
 
 @pytest.fixture(scope="module")
@@ -48,97 +56,143 @@ def flat(calls: list[list[FusionOutput]]) -> list[FusionOutput]:
     return [out for call in calls for out in call]
 
 
-def assert_same_outputs(a: list[FusionOutput], b: list[FusionOutput]) -> None:
+def assert_same_output(x: FusionOutput, y: FusionOutput) -> None:
+    assert (x.t_s, x.phase, x.ready) == (y.t_s, y.phase, y.ready)
+    for name in ("position_m", "velocity_m_s", "quaternion_wxyz", "covariance", "tip_m"):
+        np.testing.assert_array_equal(getattr(x, name), getattr(y, name), err_msg=name)
+    assert (x.update is None) == (y.update is None)
+    if x.update is not None:
+        np.testing.assert_array_equal(x.update.innovation, y.update.innovation)
+
+
+def epochs(outputs: list[FusionOutput]) -> list[FusionOutput]:
+    return [o for o in outputs if o.update is not None]
+
+
+def assert_same_filter(a: FusionPipeline, b: FusionPipeline) -> None:
+    assert a.filter.t_s == b.filter.t_s
+    np.testing.assert_array_equal(a.filter._x, b.filter._x)
+    np.testing.assert_array_equal(a.filter.P, b.filter.P)
+
+
+def test_in_stamp_order_every_output_is_the_buffered_one(sim) -> None:
+    items = stamp_order(sim)
+    config = sim.scenario.fusion_config()
+    eager, buffered = FusionPipeline(config), BufferedPipeline(config)
+    a, b = flat(feed(eager, items)), flat(feed(buffered, items))
     assert len(a) == len(b)
     for x, y in zip(a, b, strict=True):
-        assert (x.t_s, x.phase, x.ready) == (y.t_s, y.phase, y.ready)
-        for name in ("position_m", "velocity_m_s", "quaternion_wxyz", "covariance", "tip_m"):
-            np.testing.assert_array_equal(getattr(x, name), getattr(y, name))
-        assert (x.update is None) == (y.update is None)
-        if x.update is not None:
-            np.testing.assert_array_equal(x.update.innovation, y.update.innovation)
+        assert_same_output(x, y)
+    assert eager.rejected == buffered.rejected
+    assert len(epochs(a)) > 30
 
 
-def due_calls(items: list) -> dict[float, int]:
-    """For each RTS epoch (by stamp), the call that delivers the later of its observation and
-    the IMU sample covering it (the first with a later stamp)."""
-    arrival = {id(it): k for k, it in enumerate(items)}
-    imu = sorted((it for it in items if isinstance(it, ImuSample)), key=lambda s: s.t_s)
-    imu_t = np.array([s.t_s for s in imu])
-    due = {}
-    for ob in (it for it in items if not isinstance(it, ImuSample)):
-        i = int(np.searchsorted(imu_t, ob.t_s, side="right"))
-        if i < len(imu):
-            due[ob.t_s] = max(arrival[id(ob)], arrival[id(imu[i])])
-    return due
-
-
-def emitted_at(calls: list[list[FusionOutput]], items: list) -> list[tuple[int, int, float]]:
-    """(call that returned it, its due call, stamp) of every RTS epoch's output."""
-    due = due_calls(items)
-    return [(k, due[out.t_s], out.t_s) for k, call in enumerate(calls) for out in call
-            if out.update is not None]
-
-
-@pytest.mark.parametrize("order", [stamp_order, log_order])
-def test_same_outputs_as_the_buffer_alone(sim, order) -> None:
-    items = order(sim)
+def test_in_bag_order_epochs_state_and_counters_are_the_buffered_ones(sim) -> None:
+    items = log_order(sim)
     config = sim.scenario.fusion_config()
-    early, buffered = FusionPipeline(config), BufferOnlyPipeline(config)
-    a, b = flat(feed(early, items)), flat(feed(buffered, items))
-    assert_same_outputs(a, b)
-    assert early.rejected == buffered.rejected
-    assert sum(1 for out in a if out.update is not None) > 30
+    eager, buffered = FusionPipeline(config), BufferedPipeline(config)
+    a, b = flat(feed(eager, items)), flat(feed(buffered, items))
+    ea, eb = epochs(a), epochs(b)
+    assert len(ea) == len(eb) > 30
+    for x, y in zip(ea, eb, strict=True):
+        assert_same_output(x, y)
+    assert_same_filter(eager, buffered)
+    assert eager.rejected == buffered.rejected
+    assert eager.accepted == buffered.accepted
+    assert eager.test_outcomes == buffered.test_outcomes
 
 
-@pytest.mark.parametrize("order", [stamp_order, log_order])
-def test_an_rts_epoch_comes_out_with_its_covering_imu_sample(sim, order) -> None:
-    """Its output is returned by the call that delivered the later of the RTS observation and
-    the IMU sample covering it (the first with a later stamp)."""
-    items = order(sim)
+def test_outputs_between_epochs_are_the_state_with_the_epochs_arrived_so_far(sim) -> None:
+    """Each output is the filter at its stamp: bit-identical to stamp-order processing where
+    no epoch with an earlier stamp was still in transit, a prediction without it (close to
+    the final state) where one was."""
+    items = log_order(sim)
     config = sim.scenario.fusion_config()
     calls = feed(FusionPipeline(config), items)
-    epochs = emitted_at(calls, items)
-    assert len(epochs) > 30
-    # from the start, once the stamps were in order for the buffer's length
-    assert all(j == due for j, due, t in epochs if t > items[0].t_s + config.reorder_buffer_s)
-    # IMU samples without a waiting RTS epoch still wait for the buffer
-    newest = np.maximum.accumulate([it.t_s for it in items])
-    due = set(due_calls(items).values())
-    warm_s = items[0].t_s + config.reorder_buffer_s
+    every = FusionPipeline(dataclasses.replace(config, output_rate_hz=0.0))  # every sample
+    final = {o.t_s: o for o in flat(feed(every, stamp_order(sim))) if o.update is None}
+    arrived = [-math.inf]  # newest RTS stamp delivered so far, per call
+    for it in items:
+        arrived.append(arrived[-1] if isinstance(it, ImuSample) else max(arrived[-1], it.t_s))
+    rts_t = np.array(sorted(o.t_s for o in sim.rts))
+    same = predicted = 0
+    for k, call in enumerate(calls[:-1]):
+        for out in call:
+            if out.update is not None or not out.ready:
+                continue
+            ref = final[out.t_s]
+            # an epoch stamped before this output that had not arrived yet
+            in_transit = np.any((rts_t < out.t_s) & (rts_t > arrived[k + 1]))
+            if in_transit:
+                predicted += 1
+                assert np.linalg.norm(out.tip_m - ref.tip_m) < 0.01
+            else:
+                same += 1
+                assert_same_output(out, ref)
+    assert same > 100 and predicted > 30
+
+
+def test_while_tracking_every_output_comes_out_of_the_call_that_made_it(sim) -> None:
+    items = log_order(sim)
+    config = sim.scenario.fusion_config()
+    pl = FusionPipeline(config)
+    calls = feed(pl, items)
+    # what was buffered while aligning comes out with the first sample after it
+    settled_s = pl.alignment_time_s + config.reorder_buffer_s
     checked = 0
     for k, call in enumerate(calls[:-1]):
-        if k not in due and newest[k] > warm_s:
-            assert all(newest[k] >= out.t_s + config.reorder_buffer_s - 1e-9 for out in call)
-            checked += len(call)
-    assert checked > 50
+        for out in call:
+            if out.phase != "tracking" or out.t_s < settled_s:
+                continue
+            if out.update is None:
+                assert isinstance(items[k], ImuSample) and items[k].t_s == out.t_s
+            else:
+                assert not isinstance(items[k], ImuSample) and items[k].t_s == out.t_s
+            checked += 1
+    assert checked > 200
 
 
-def test_out_of_order_input_falls_back_to_the_buffer(sim) -> None:
-    """An IMU sample out of order within its topic: early releases stop until the stamps were
-    in order for reorder_buffer_s again; nothing is dropped, the outputs stay the same."""
+def test_imu_samples_out_of_order_are_put_in_place(sim) -> None:
     items = log_order(sim)
     k = next(k for k, it in enumerate(items) if isinstance(it, ImuSample) and it.t_s > 6.0)
     items[k], items[k + 1] = items[k + 1], items[k]  # two samples swapped
     config = sim.scenario.fusion_config()
-    early = FusionPipeline(config)
-    calls = feed(early, items)
-    assert_same_outputs(flat(calls), flat(feed(BufferOnlyPipeline(config), items)))
-    assert early.rejected.get("imu_stale", 0) == 0
-    disorder_s = items[k].t_s
-    epochs = emitted_at(calls, items)
-    held = [(j, due) for j, due, t in epochs if disorder_s < t < disorder_s + 0.04]
-    resumed = [(j, due) for j, due, t in epochs if t > disorder_s + 2 * config.reorder_buffer_s]
-    assert held and all(j > due for j, due in held)  # waited after its IMU sample arrived
-    assert resumed and all(j == due for j, due in resumed)
+    eager, buffered = FusionPipeline(config), BufferedPipeline(config)
+    a, b = flat(feed(eager, items)), flat(feed(buffered, items))
+    assert not eager.rejected.get("imu_stale") and not eager.rejected.get(
+        "imu_nonpositive_interval")
+    for x, y in zip(epochs(a), epochs(b), strict=True):
+        assert_same_output(x, y)
+    assert_same_filter(eager, buffered)
 
 
-def test_a_late_input_behind_an_early_release_is_stale_and_stops_them(sim) -> None:
+def test_an_epoch_behind_a_later_one_is_used_not_dropped(sim) -> None:
+    """RTS epochs out of order (10 ms older than the one before): rewound into place, the
+    later epoch done again after it: the state is that of stamp-order processing."""
     items = log_order(sim)
     k = next(k for k, it in enumerate(items) if not isinstance(it, ImuSample) and it.t_s > 6.0)
-    ob = items[k]
-    late = dataclasses.replace(ob, t_s=ob.t_s - 0.01)  # an epoch 10 ms older, after it
+    late = dataclasses.replace(items[k], t_s=items[k].t_s - 0.01)
     items.insert(k + 1, late)
     pl = FusionPipeline(sim.scenario.fusion_config())
+    out = flat(feed(pl, items))
+    ordered = sorted(items, key=lambda it: (it.t_s, not isinstance(it, ImuSample)))
+    ref = BufferedPipeline(sim.scenario.fusion_config())
+    feed(ref, ordered)
+    assert not pl.rejected.get("rts_stale")
+    assert pl.accepted == ref.accepted and pl.test_outcomes == ref.test_outcomes
+    assert_same_filter(pl, ref)
+    assert any(o.update is not None and o.t_s == late.t_s for o in out)
+
+
+def test_an_input_older_than_the_history_is_stale(sim) -> None:
+    items = log_order(sim)
+    k = next(k for k, it in enumerate(items) if not isinstance(it, ImuSample) and it.t_s > 6.0)
+    config = sim.scenario.fusion_config()
+    too_old = dataclasses.replace(items[k], t_s=items[k].t_s - 2 * config.reorder_buffer_s)
+    items.insert(k + 1, too_old)
+    pl = FusionPipeline(config)
     feed(pl, items)
     assert pl.rejected["rts_stale"] == 1  # counted, never reaches the state
+    ref = FusionPipeline(config)
+    feed(ref, [it for it in items if it is not too_old])
+    assert_same_filter(pl, ref)

@@ -142,14 +142,17 @@ def test_offline_equals_the_per_message_path(bag: Path, tmp_path: Path) -> None:
     assert result.outputs == len(outputs) > 100
     assert result.rejected == session.rejected() and result.inputs == dict(session.received)
     written = raw_messages(tmp_path / "out" / "fusion_bag")
-    expected: dict[str, list[bytes]] = {}
+    expected: dict[str, list[tuple[float, bytes]]] = {}
     for out, counters in outputs:
         for topic, msg in output_messages(out, settings, "spherical", counters).items():
             data = bytes(store.serialize_cdr(to_rosbags(msg, store), TOPIC_TYPES[topic]))
-            expected.setdefault(topic, []).append(data)
+            expected.setdefault(topic, []).append((out.t_s, data))
     assert set(written) == set(expected)
-    for topic in expected:
-        assert written[topic] == expected[topic], topic
+    for topic, stamped in expected.items():
+        # the bag is read in log-time order (log time = stamp), the outputs are in the order
+        # they were made: an RTS epoch's comes after the predictions made before it arrived
+        in_stamp_order = [data for _, data in sorted(stamped, key=lambda x: x[0])]
+        assert written[topic] == in_stamp_order, topic
     rows = (tmp_path / "out" / "fusion.csv").read_text().splitlines()[1:]
     assert rows == [",".join(csv_row(out)) for out, _ in outputs]
 

@@ -15,6 +15,17 @@ still wait for the buffer. Once an input arrives out of order within its topic (
 such an early release, inside the buffer), early releases stop until the stamps have been
 in order again for ``reorder_buffer_s``: then the buffer alone decides, as without them.
 The processing order, and so every output, is the same either way.
+
+While tracking (one filter) the pipeline does not wait at all: every IMU sample is processed
+as it arrives and its output (at ``output_rate_hz``) comes out at once, so the live pose lags
+the IMU by its transport only. An input that then arrives with an older stamp (an RTS epoch,
+tens of ms after its measurement; an IMU sample out of order) rewinds the filter to the
+stamp, from the state saved before the IMU sample that covers it, and the samples after it
+are processed again (the history covers ``reorder_buffer_s``; older inputs are stale). The
+epoch's output comes out of the call that delivered it, stamped at the epoch; the outputs
+already given for the samples after the stamp are not repeated (they were the prediction
+without that epoch), and the later ones carry it. The state after a rewind is bit-identical
+to processing in stamp order, and so is every epoch's output (test_core_pipeline_release).
 """
 
 from __future__ import annotations
@@ -22,7 +33,7 @@ from __future__ import annotations
 import bisect
 import heapq
 import math
-from collections import Counter
+from collections import Counter, deque
 from itertools import count
 
 import numpy as np
@@ -132,6 +143,33 @@ def _spherical_update_one(
     return res, names, {}
 
 
+class _HistoryEntry:
+    """One IMU sample processed while tracking and the pipeline's state before it."""
+
+    __slots__ = (
+        "P",
+        "counted",
+        "ekf",
+        "last_imu_t",
+        "last_output_s",
+        "last_update_s",
+        "phase",
+        "rts",
+        "sample",
+        "t_s",
+        "x",
+    )
+
+    def __init__(self, sample: ImuSample, ekf: BatchEKF, x: np.ndarray, P: np.ndarray,
+                 t_s: float, last_imu_t: float | None, last_output_s: float,
+                 last_update_s: float, phase: str) -> None:
+        self.sample, self.ekf, self.x, self.P, self.t_s = sample, ekf, x, P, t_s
+        self.last_imu_t, self.last_output_s = last_imu_t, last_output_s
+        self.last_update_s, self.phase = last_update_s, phase
+        self.rts: list[RtsObservation] = []  # epochs processed with this sample
+        self.counted: tuple[Counter[str], ...] = ()  # what processing it counted
+
+
 class FusionPipeline:
     """Reorder buffer, alignment (leveling, yaw bank) and filter for live or replayed data.
 
@@ -168,6 +206,11 @@ class FusionPipeline:
         self._rts_waiting: list[float] = []
         self._newest_by_kind = [-math.inf, -math.inf]  # IMU, RTS: per-topic arrival order
         self._in_order_since_s = math.nan  # newest stamp at the last out-of-order arrival
+        # tracking without waiting: per processed IMU sample the state before it (_HistoryEntry)
+        self._history: deque[_HistoryEntry] = deque()
+        self._taken: list[RtsObservation] = []  # RTS epochs of the sample being processed
+        self._shadow_key = (-1, -1, -1)  # counter totals at the last counter snapshot
+        self._shadow: tuple[Counter[str], ...] = ()
         self._static = StaticDetector(c.static_window_s, c.static_accel_tol_m_s2,
                                       c.static_gyro_tol_rad_s)
         self._leveled: tuple[float, float, np.ndarray] | None = None
@@ -228,6 +271,10 @@ class FusionPipeline:
     # ------------------------------------------------------------------ buffer
     def _push(self, t_s: float, kind: int, item: object, name: str) -> list[FusionOutput]:
         buffer_s = self.config.reorder_buffer_s
+        if t_s < self._released_s and self._history:
+            out = self._rewind(t_s, kind, item)
+            if out is not None:
+                return out
         if t_s < self._released_s:
             # older than what was already processed: beyond the allowed lag
             if t_s >= self._newest_s - buffer_s:
@@ -248,9 +295,11 @@ class FusionPipeline:
         if kind == 1:
             bisect.insort(self._rts_waiting, t_s)
         waiting = self._rts_waiting
-        if (waiting and (kind == 1 or waiting[0] < t_s)
-                and self._newest_s - self._in_order_since_s >= buffer_s):
+        in_order = self._newest_s - self._in_order_since_s >= buffer_s
+        if waiting and (kind == 1 or waiting[0] < t_s) and in_order:
             limit = max(limit, self._covering_cut())
+        elif not waiting and in_order and self._tracking_one():
+            limit = math.inf  # tracking: nothing waits, a late input rewinds (_rewind)
         out: list[FusionOutput] = []
         while self._heap and self._heap[0][0] <= limit:
             out += self._pop_release()
@@ -285,7 +334,94 @@ class FusionPipeline:
         if kind == 1:
             self._pending_rts.append(item)  # waits for the IMU sample that covers it
             return []
-        return self._process_imu(item)
+        if not self._tracking_one():
+            self._history.clear()  # a rewind only goes back within one run of tracking
+            return self._process_imu(item)
+        return self._process_recorded(item)
+
+    # ------------------------------------------------------------------ history and rewind
+    def _tracking_one(self) -> bool:
+        return (self._ekf is not None and self._ekf.n == 1
+                and self.phase in ("tracking", "coasting"))
+
+    def _counter_totals(self) -> tuple[int, int, int]:
+        return (self.rejected.total(), self.accepted.total(), self.test_outcomes.total())
+
+    def _process_recorded(self, s: ImuSample) -> list[FusionOutput]:
+        """Process one IMU sample while tracking, saving the state before it for a rewind."""
+        ekf = self._ekf
+        key = self._counter_totals()
+        if key != self._shadow_key:  # counted since the last snapshot (e.g. a bad input)
+            self._shadow = (self.rejected.copy(), self.accepted.copy(),
+                            self.test_outcomes.copy())
+            self._shadow_key = key
+        entry = _HistoryEntry(s, ekf, ekf._x.copy(), ekf.P.copy(), ekf.t_s, self._last_imu_t,
+                              self._last_output_s, self._last_update_s, self.phase)
+        self._taken = []
+        out = self._process_imu(s)
+        entry.rts = self._taken
+        key = self._counter_totals()
+        if key != self._shadow_key:  # what processing this sample counted, to undo on rewind
+            entry.counted = tuple(now - before for now, before in zip(
+                (self.rejected, self.accepted, self.test_outcomes), self._shadow, strict=True))
+            self._shadow = (self.rejected.copy(), self.accepted.copy(),
+                            self.test_outcomes.copy())
+            self._shadow_key = key
+        hist = self._history
+        hist.append(entry)
+        horizon_s = s.t_s - self.config.reorder_buffer_s
+        while len(hist) > 1 and hist[1].sample.t_s < horizon_s:
+            hist.popleft()
+        return out
+
+    def _rewind(self, t_s: float, kind: int, item: object) -> list[FusionOutput] | None:
+        """Insert an input older than the processed ones: go back to its stamp, redo the rest.
+
+        Returns the outputs of the input (an RTS epoch's), or None when the history does not
+        reach back to ``t_s`` (the caller counts the input as stale).
+        """
+        hist = self._history
+        if t_s < self._newest_s - self.config.reorder_buffer_s:
+            return None
+        i = len(hist)  # the first sample after the input: the one that covers an RTS epoch
+        while i > 0 and hist[i - 1].sample.t_s > t_s:
+            i -= 1
+        if i == len(hist) or t_s < hist[i].t_s or hist[i].ekf is not self._ekf:
+            return None
+        if kind == 0 and i > 0 and hist[i - 1].sample.t_s == t_s:
+            self.rejected["imu_nonpositive_interval"] += 1  # a repeated sample
+            return []
+        redo = [hist.pop() for _ in range(len(hist) - i)][::-1]
+        last_output_s = self._last_output_s
+        first = redo[0]
+        ekf = self._ekf
+        ekf._x[...] = first.x
+        ekf.P[...] = first.P
+        ekf.t_s = first.t_s
+        self._last_imu_t = first.last_imu_t
+        self._last_update_s = first.last_update_s
+        self.phase = first.phase
+        for entry in redo:  # undo what the redone samples counted; they count again
+            for counter, counted in zip((self.rejected, self.accepted, self.test_outcomes),
+                                        entry.counted, strict=False):
+                counter.subtract(counted)
+                for k in [k for k, v in counter.items() if v <= 0]:
+                    del counter[k]
+        pending = [ob for entry in redo for ob in entry.rts]
+        samples = [entry.sample for entry in redo]
+        if kind == 1:
+            pending.append(item)
+        else:
+            samples.insert(0, item)
+        self._pending_rts = sorted(pending + self._pending_rts, key=lambda o: o.t_s)
+        self._last_output_s = first.last_output_s
+        out: list[FusionOutput] = []
+        for s in samples:
+            for o in self._process_recorded(s):
+                if kind == 1 and o.update is not None and o.update.t_s == t_s:
+                    out.append(o)  # the new epoch; the samples' outputs were given already
+        self._last_output_s = last_output_s  # the output grid goes on from what was given
+        return out
 
     # ------------------------------------------------------------------ processing
     def _process_imu(self, s: ImuSample) -> list[FusionOutput]:
@@ -327,6 +463,7 @@ class FusionPipeline:
             return []
         due = sorted((o for o in self._pending_rts if o.t_s <= t_s), key=lambda o: o.t_s)
         self._pending_rts = [o for o in self._pending_rts if o.t_s > t_s]
+        self._taken = due
         return due
 
     def _predict(self, s: ImuSample, dt_s: float) -> None:
@@ -342,6 +479,7 @@ class FusionPipeline:
         self._ekf = None
         self._bank_logw = None
         self._leveled = None
+        self._history.clear()
         self.phase = "waiting"
 
     def _level_step(self) -> None:
@@ -351,7 +489,10 @@ class FusionPipeline:
                 self.phase = "leveling"
             elif self._leveled is None:
                 self.phase = "leveling"
-        elif self._leveled is None:
+        else:
+            # moved before an RTS epoch could start the yaw bank (an RTS outage at the start):
+            # the leveled roll and pitch are not the pole's any more, hold still again
+            self._leveled = None
             self.phase = "waiting"
 
     def _start_bank(self, ob: RtsObservation) -> None:
