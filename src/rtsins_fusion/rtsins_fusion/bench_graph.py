@@ -18,8 +18,10 @@
 from __future__ import annotations
 
 import bisect
+import gc
 import os
 import random
+import signal
 import statistics
 import subprocess
 import sys
@@ -33,7 +35,7 @@ from rtsins_fusion.fusion_parameters import read_parameters_file, write_paramete
 from rtsins_fusion.graph_profile import resolve_file
 
 OFFLINE_RUNS = 3
-LIVE_DURATION_S = 14.0
+LIVE_DURATION_S = 30.0  # the paper's scenario: alignment, then two eights tracked
 MATCH_TOLERANCE_NS = 2_000  # stamps pass through float seconds inside the core
 IMU_LATENCY_S = 0.002  # publish time after the stamp, as input_bag.input_events
 RTS_LATENCY_S = 0.03
@@ -68,7 +70,12 @@ def _percentile(values: list[float], q: float) -> float:
 
 
 def bench_latency(params_file: Path, rts_latency_s: float = RTS_LATENCY_S) -> dict:
-    """RTS published -> /fusion/odometry of that epoch received, ms (fusion node in a process).
+    """RTS published -> /fusion/odometry of that epoch received, ms, between three processes.
+
+    This process plays the inputs; the fusion node and a receiver (``receive``, a node that
+    only takes ``/fusion/odometry`` and notes the host time of each) run as processes of
+    their own, as a consumer in the graph would: the player's 400 Hz publishing does not
+    share an interpreter with the receiving. Both note ``time.time()`` (one host clock).
 
     Parameters
     ----------
@@ -78,10 +85,9 @@ def bench_latency(params_file: Path, rts_latency_s: float = RTS_LATENCY_S) -> di
         Host time of publishing an RTS observation after its stamp (IMU: 2 ms).
     """
     import dataclasses
+    import json
 
     import rclpy
-    from nav_msgs.msg import Odometry
-    from rclpy.executors import SingleThreadedExecutor
     from rclpy.qos import QoSProfile, ReliabilityPolicy
     from sensor_msgs.msg import Imu
 
@@ -90,7 +96,6 @@ def bench_latency(params_file: Path, rts_latency_s: float = RTS_LATENCY_S) -> di
     from rtsins_fusion.core.simulation import Scenario, simulate_run
     from rtsins_fusion.core.types import ImuSample
     from rtsins_fusion.graph_topics import IMU_TOPIC, RTS_TOPIC, TOPIC_TYPES
-    from rtsins_fusion.nodes.conversions import stamp_to_ns
     from rtsins_msgs.msg import RtsObservation
 
     IMU_TYPE, RTS_TYPE = TOPIC_TYPES[IMU_TOPIC], TOPIC_TYPES[RTS_TOPIC]
@@ -98,42 +103,32 @@ def bench_latency(params_file: Path, rts_latency_s: float = RTS_LATENCY_S) -> di
 
     domain = random.randint(120, 230)
     env = dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+    received_file = params_file.with_name(f"received_{domain}.json")
     fusion = subprocess.Popen(
         [sys.executable, "-m", "rtsins_fusion.nodes.fusion_node", "--ros-args",
          "--params-file", str(params_file)],
         env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
     )
+    receiver = subprocess.Popen(
+        [sys.executable, "-m", "rtsins_fusion.bench_graph", "receive", str(received_file)],
+        env=env, stdout=subprocess.DEVNULL,
+    )
     sim = simulate_run(dataclasses.replace(Scenario(), duration_s=LIVE_DURATION_S))
     context = rclpy.Context()
     rclpy.init(context=context, domain_id=domain)
     published: dict[int, float] = {}
-    keys: list[int] = []
-    latencies: list[float] = []
-    lock = threading.Lock()
     try:
         node = rclpy.create_node("bench_graph", context=context)
         qos = QoSProfile(depth=2000, reliability=ReliabilityPolicy.RELIABLE)
         imu_pub = node.create_publisher(Imu, "/imu/data", qos)
         rts_pub = node.create_publisher(RtsObservation, "/rts/observation", qos)
-
-        def on_odometry(msg: Odometry) -> None:
-            now = time.time()
-            t_ns = stamp_to_ns(msg.header.stamp)
-            with lock:
-                i = bisect.bisect_left(keys, t_ns - MATCH_TOLERANCE_NS)
-                if i < len(keys) and abs(keys[i] - t_ns) <= MATCH_TOLERANCE_NS:
-                    latencies.append((now - published[keys[i]]) * 1e3)
-
-        node.create_subscription(Odometry, "/fusion/odometry", on_odometry, qos)
-        executor = SingleThreadedExecutor(context=context)
-        executor.add_node(node)
-        spinner = threading.Thread(target=executor.spin, daemon=True)
-        spinner.start()
         deadline = time.monotonic() + 60
         while (imu_pub.get_subscription_count() == 0 or rts_pub.get_subscription_count() == 0
+               or node.count_subscribers("/fusion/odometry") == 0
                or node.count_publishers("/fusion/odometry") == 0):
-            if time.monotonic() > deadline or fusion.poll() is not None:
-                raise RuntimeError("the fusion node did not come up")
+            if (time.monotonic() > deadline or fusion.poll() is not None
+                    or receiver.poll() is not None):
+                raise RuntimeError("the fusion node or the receiver did not come up")
             time.sleep(0.05)
         time.sleep(0.5)
         # the order and the log times of a simulated bag (stamp + transport latency)
@@ -141,6 +136,7 @@ def bench_latency(params_file: Path, rts_latency_s: float = RTS_LATENCY_S) -> di
                               rts_latency_s=rts_latency_s)
         t0 = time.time() + 0.2
         t0_ns = round(t0 * 1e9)
+        gc.freeze()  # the player's own collections must not fall between a stamp and its send
         for ev in events:
             item = ev.item
             # the same messages a simulated bag holds, published as CDR bytes
@@ -156,24 +152,71 @@ def bench_latency(params_file: Path, rts_latency_s: float = RTS_LATENCY_S) -> di
             if isinstance(item, ImuSample):
                 imu_pub.publish(data)
             else:
-                with lock:
-                    published[stamp_ns] = time.time()
-                    bisect.insort(keys, stamp_ns)
+                published[stamp_ns] = time.time()
                 rts_pub.publish(data)
         time.sleep(1.0)
-        executor.shutdown(timeout_sec=2.0)
     finally:
         rclpy.try_shutdown(context=context)
-        fusion.terminate()
-        try:
-            fusion.wait(timeout=10)
-        except subprocess.TimeoutExpired:
-            fusion.kill()
+        for proc in (receiver, fusion):
+            proc.send_signal(signal.SIGINT)
+        for proc in (receiver, fusion):
+            try:
+                proc.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+    received = json.loads(received_file.read_text()) if received_file.exists() else []
+    latencies = _match(published, received)
     if not latencies:
-        raise RuntimeError("no /fusion/odometry matched an RTS epoch")
+        raise RuntimeError(f"no /fusion/odometry matched an RTS epoch ({len(received)} received)")
     return {"latency_ms": {"median": statistics.median(latencies),
                            "p99": _percentile(latencies, 0.99), "n": len(latencies)},
-            "rts_published": len(published), "rts_latency_s": rts_latency_s}
+            "rts_published": len(published), "rts_latency_s": rts_latency_s,
+            "odometry_received": len(received)}
+
+
+def _match(published: dict[int, float], received: list[list[float]]) -> list[float]:
+    """Latency (ms) of each odometry message whose stamp is an RTS epoch's (to 2 us)."""
+    keys = sorted(published)
+    out = []
+    for stamp_ns, t_received in received:
+        i = bisect.bisect_left(keys, stamp_ns - MATCH_TOLERANCE_NS)
+        if i < len(keys) and abs(keys[i] - stamp_ns) <= MATCH_TOLERANCE_NS:
+            out.append(round((t_received - published[keys[i]]) * 1e3, 3))
+    return out
+
+
+def receive(out_file: Path) -> int:
+    """The receiver process: note ``[stamp_ns, time.time()]`` of every /fusion/odometry,
+    write them to ``out_file`` (JSON) on SIGINT/SIGTERM."""
+    import json
+
+    import rclpy
+    from nav_msgs.msg import Odometry
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from rclpy.signals import SignalHandlerOptions
+
+    from rtsins_fusion.nodes.conversions import stamp_to_ns
+    from rtsins_fusion.nodes.node_runner import make_executor
+
+    rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
+    node = rclpy.create_node("bench_graph_receiver")
+    got: list[list[float]] = []
+
+    def on_odometry(msg: Odometry) -> None:
+        got.append([stamp_to_ns(msg.header.stamp), time.time()])
+
+    qos = QoSProfile(depth=2000, reliability=ReliabilityPolicy.RELIABLE)
+    node.create_subscription(Odometry, "/fusion/odometry", on_odometry, qos)
+    stop = threading.Event()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: stop.set())
+    executor = make_executor()  # as our nodes: the events executor, callbacks as they come
+    executor.add_node(node)
+    gc.freeze()
+    while not stop.is_set():
+        executor.spin_once(timeout_sec=0.1)
+    out_file.write_text(json.dumps(got))
+    return 0
 
 
 def run() -> dict:
@@ -190,4 +233,6 @@ def run() -> dict:
 if __name__ == "__main__":
     import json
 
+    if len(sys.argv) == 3 and sys.argv[1] == "receive":
+        raise SystemExit(receive(Path(sys.argv[2])))
     print(json.dumps(run(), indent=2))

@@ -141,3 +141,17 @@ def _predict_members(
 
 
 predict_members = njit(cache=True)(_predict_members) if ENABLED else _predict_members
+_warm = not ENABLED
+
+
+def warm_up() -> None:
+    """Load (or compile) the kernel now: numba does it at the first call, 0.1-0.3 s (cached
+    in ``__pycache__``; a first compile takes a few s), which must not fall on a live epoch."""
+    global _warm
+    if _warm:
+        return
+    x = np.zeros((1, 24))
+    x[0, [0, 4, 8]] = 1.0
+    predict_members(x, np.eye(15)[None].copy(), np.zeros((1, 3)), np.zeros((1, 3)), 0.0025,
+                    np.zeros(3), np.zeros(15))
+    _warm = True

@@ -21,7 +21,8 @@ as it arrives and its output (at ``output_rate_hz``) comes out at once, so the l
 the IMU by its transport only. An input that then arrives with an older stamp (an RTS epoch,
 tens of ms after its measurement; an IMU sample out of order) rewinds the filter to the
 stamp, from the state saved before the IMU sample that covers it, and the samples after it
-are processed again (the history covers ``reorder_buffer_s``; older inputs are stale). The
+are processed again (the history covers ``reorder_buffer_s``; older inputs are stale): after
+the covering sample at the start of the next call, so that the epoch's output leaves first. The
 epoch's output comes out of the call that delivered it, stamped at the epoch; the outputs
 already given for the samples after the stamp are not repeated (they were the prediction
 without that epoch), and the later ones carry it. The state after a rewind is bit-identical
@@ -38,6 +39,7 @@ from itertools import count
 
 import numpy as np
 
+from rtsins_fusion.core import kernels
 from rtsins_fusion.core import observations as obs
 from rtsins_fusion.core.alignment import StaticDetector, bank_state, log_likelihood, yaw_bank
 from rtsins_fusion.core.config import FusionConfig
@@ -143,6 +145,20 @@ def _spherical_update_one(
     return res, names, {}
 
 
+class _Tally(Counter):
+    """A Counter that counts its own changes: one integer tells whether anything was counted."""
+
+    changes = 0
+
+    def __setitem__(self, key: str, value: int) -> None:
+        self.changes += 1
+        super().__setitem__(key, value)
+
+    def __delitem__(self, key: str) -> None:
+        self.changes += 1
+        super().__delitem__(key)
+
+
 class _HistoryEntry:
     """One IMU sample processed while tracking and the pipeline's state before it."""
 
@@ -192,9 +208,14 @@ class FusionPipeline:
     def __init__(self, config: FusionConfig | None = None) -> None:
         self.config = config or FusionConfig()
         c = self.config
-        self.rejected: Counter[str] = Counter()
-        self.accepted: Counter[str] = Counter()
-        self.test_outcomes: Counter[str] = Counter()
+        # first calls that cost ms (the kernel's load, the test levels' root finding): here,
+        # not in the live callback of the first RTS epoch
+        kernels.warm_up()
+        for n_obs in (2, 3):
+            levels_for(c.alpha0, c.beta, n_obs)
+        self.rejected: Counter[str] = _Tally()
+        self.accepted: Counter[str] = _Tally()
+        self.test_outcomes: Counter[str] = _Tally()
         self._heap: list[tuple[float, int, int, object]] = []
         self._seq = count()
         self._newest_s = -math.inf
@@ -209,7 +230,9 @@ class FusionPipeline:
         # tracking without waiting: per processed IMU sample the state before it (_HistoryEntry)
         self._history: deque[_HistoryEntry] = deque()
         self._taken: list[RtsObservation] = []  # RTS epochs of the sample being processed
-        self._shadow_key = (-1, -1, -1)  # counter totals at the last counter snapshot
+        self._redo: deque[tuple[ImuSample, tuple[Counter[str], ...]]] = deque()
+        self._redo_output_s = -math.inf
+        self._shadow_key = -1  # the counters' changes at their last snapshot
         self._shadow: tuple[Counter[str], ...] = ()
         self._static = StaticDetector(c.static_window_s, c.static_accel_tol_m_s2,
                                       c.static_gyro_tol_rad_s)
@@ -258,6 +281,8 @@ class FusionPipeline:
 
     def flush(self) -> list[FusionOutput]:
         """Release everything buffered (end of data)."""
+        if self._redo:
+            self._catch_up()
         out: list[FusionOutput] = []
         while self._heap:
             out += self._pop_release()
@@ -266,11 +291,20 @@ class FusionPipeline:
     @property
     def filter(self) -> BatchEKF | None:
         """The running filter (a bank of N during alignment, N = 1 when tracking)."""
+        if self._redo:
+            self._catch_up()
         return self._ekf
 
     # ------------------------------------------------------------------ buffer
     def _push(self, t_s: float, kind: int, item: object, name: str) -> list[FusionOutput]:
+        if self._redo:
+            self._catch_up()
         buffer_s = self.config.reorder_buffer_s
+        if (kind == 0 and not self._heap and t_s >= self._newest_s and self._tracking_one()
+                and self._newest_s - self._in_order_since_s >= buffer_s):
+            # tracking, in order, nothing buffered: what the general path below does, directly
+            self._newest_by_kind[0] = self._newest_s = self._released_s = t_s
+            return self._process_recorded(item)
         if t_s < self._released_s and self._history:
             out = self._rewind(t_s, kind, item)
             if out is not None:
@@ -344,13 +378,13 @@ class FusionPipeline:
         return (self._ekf is not None and self._ekf.n == 1
                 and self.phase in ("tracking", "coasting"))
 
-    def _counter_totals(self) -> tuple[int, int, int]:
-        return (self.rejected.total(), self.accepted.total(), self.test_outcomes.total())
+    def _counter_changes(self) -> int:
+        return self.rejected.changes + self.accepted.changes + self.test_outcomes.changes
 
     def _process_recorded(self, s: ImuSample) -> list[FusionOutput]:
         """Process one IMU sample while tracking, saving the state before it for a rewind."""
         ekf = self._ekf
-        key = self._counter_totals()
+        key = self._counter_changes()
         if key != self._shadow_key:  # counted since the last snapshot (e.g. a bad input)
             self._shadow = (self.rejected.copy(), self.accepted.copy(),
                             self.test_outcomes.copy())
@@ -360,7 +394,7 @@ class FusionPipeline:
         self._taken = []
         out = self._process_imu(s)
         entry.rts = self._taken
-        key = self._counter_totals()
+        key = self._counter_changes()
         if key != self._shadow_key:  # what processing this sample counted, to undo on rewind
             entry.counted = tuple(now - before for now, before in zip(
                 (self.rejected, self.accepted, self.test_outcomes), self._shadow, strict=True))
@@ -392,7 +426,6 @@ class FusionPipeline:
             self.rejected["imu_nonpositive_interval"] += 1  # a repeated sample
             return []
         redo = [hist.pop() for _ in range(len(hist) - i)][::-1]
-        last_output_s = self._last_output_s
         first = redo[0]
         ekf = self._ekf
         ekf._x[...] = first.x
@@ -401,27 +434,42 @@ class FusionPipeline:
         self._last_imu_t = first.last_imu_t
         self._last_update_s = first.last_update_s
         self.phase = first.phase
-        for entry in redo:  # undo what the redone samples counted; they count again
-            for counter, counted in zip((self.rejected, self.accepted, self.test_outcomes),
-                                        entry.counted, strict=False):
-                counter.subtract(counted)
-                for k in [k for k, v in counter.items() if v <= 0]:
-                    del counter[k]
         pending = [ob for entry in redo for ob in entry.rts]
-        samples = [entry.sample for entry in redo]
         if kind == 1:
             pending.append(item)
-        else:
-            samples.insert(0, item)
         self._pending_rts = sorted(pending + self._pending_rts, key=lambda o: o.t_s)
+        self._redo_output_s = self._last_output_s  # the output grid goes on from here
         self._last_output_s = first.last_output_s
         out: list[FusionOutput] = []
-        for s in samples:
-            for o in self._process_recorded(s):
-                if kind == 1 and o.update is not None and o.update.t_s == t_s:
-                    out.append(o)  # the new epoch; the samples' outputs were given already
-        self._last_output_s = last_output_s  # the output grid goes on from what was given
+        if kind == 1:  # the covering sample now, for the epoch's output; the rest later
+            self._undo(first.counted)
+            out = [o for o in self._process_recorded(first.sample)
+                   if o.update is not None and o.update.t_s == t_s]
+            redo = redo[1:]
+        else:
+            self._process_recorded(item)
+        self._redo.extend((entry.sample, entry.counted) for entry in redo)
+        if not self._redo:
+            self._last_output_s = self._redo_output_s
         return out
+
+    def _undo(self, counted: tuple[Counter[str], ...]) -> None:
+        """Take back what processing a sample counted (it is processed again)."""
+        for counter, n in zip((self.rejected, self.accepted, self.test_outcomes), counted,
+                              strict=False):
+            counter.subtract(n)
+            for k in [k for k, v in counter.items() if v <= 0]:
+                del counter[k]
+
+    def _catch_up(self) -> None:
+        """Redo the samples after a rewound input (left from the call that delivered it, so
+        its epoch's output leaves first); their outputs were given already."""
+        redo = self._redo
+        while redo:
+            sample, counted = redo.popleft()
+            self._undo(counted)
+            self._process_recorded(sample)
+        self._last_output_s = self._redo_output_s
 
     # ------------------------------------------------------------------ processing
     def _process_imu(self, s: ImuSample) -> list[FusionOutput]:

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import cached_property
 from typing import Any
 
 import numpy as np
@@ -201,7 +202,10 @@ def quaternions_enu_flu_xyzw(q_wxyz: np.ndarray) -> np.ndarray:
 
 @dataclass(frozen=True)
 class PoseValues:
-    """What the pose messages of N outputs (with a pose) hold: rts_enu, base_link FLU."""
+    """What the pose messages of N outputs (with a pose) hold: rts_enu, base_link FLU.
+
+    The tip's pose covariance is made when first asked for: the odometry goes out first.
+    """
 
     position: np.ndarray  # (N, 3) IMU position
     quaternion_xyzw: np.ndarray  # (N, 4) FLU -> rts_enu
@@ -209,7 +213,12 @@ class PoseValues:
     velocity_flu: np.ndarray  # (N, 3)
     twist_covariance: np.ndarray  # (N, 6, 6)
     tip: np.ndarray  # (N, 3)
-    tip_pose_covariance: np.ndarray  # (N, 6, 6)
+    _tip_inputs: tuple[np.ndarray, ...]  # P, tip and position (l-frame), tip covariance
+
+    @cached_property
+    def tip_pose_covariance(self) -> np.ndarray:
+        """(N, 6, 6) covariance of the tip position and the pole attitude."""
+        return tip_pose_covariances_enu(*self._tip_inputs)
 
 
 def pose_values(outs: list[FusionOutput]) -> PoseValues:
@@ -227,7 +236,7 @@ def pose_values(outs: list[FusionOutput]) -> PoseValues:
         velocity_flu=v,
         twist_covariance=twist_cov,
         tip=tip * FLIP_YZ,
-        tip_pose_covariance=tip_pose_covariances_enu(P, tip, r, tip_cov),
+        _tip_inputs=(P, tip, r, tip_cov),
     )
 
 

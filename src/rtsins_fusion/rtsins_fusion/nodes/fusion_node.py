@@ -40,7 +40,7 @@ from rtsins_fusion.graph_topics import (
     TIP_TOPIC,
 )
 from rtsins_fusion.nodes.node_runner import run_node
-from rtsins_fusion.nodes.output_messages import output_records
+from rtsins_fusion.nodes.output_messages import iter_output_records
 from rtsins_msgs.msg import FilterStatus, RtsObservation
 
 OUTPUT_DEPTH = 100
@@ -151,19 +151,18 @@ class FusionNode(Node):
 
     # --- outputs ---------------------------------------------------------------------------
     def _publish(self, outputs: list[FusionOutput]) -> None:
-        # serialized directly (output_records: the bytes of output_messages, and what offline
-        # writes), all outputs of one input at once; each leaves in stamp order, no timer in
-        # between: an RTS epoch's odometry goes out in the callback that made it due
+        # serialized directly (the bytes of output_messages, and what offline writes), all
+        # outputs of one input at once, topic by topic as made, odometry first; no timer in
+        # between: an RTS epoch's odometry goes out in the callback that delivered it
         counters = self.session.counters()
-        records = output_records(outputs, [counters] * len(outputs), self.settings,
-                                 self.config.model)
         publishers = self.publishers_by_topic
-        for out, messages in zip(outputs, records, strict=True):
+        for topic, _, data in iter_output_records(outputs, [counters] * len(outputs),
+                                                  self.settings, self.config.model):
+            publishers[topic].publish(data)
+        for out in outputs:
             self._track_phase(out)
-            for topic, data in messages:
-                publishers[topic].publish(data)
-            self.last_output = out
-            self.published += 1
+        self.last_output = outputs[-1]
+        self.published += len(outputs)
 
     def _track_phase(self, out: FusionOutput) -> None:
         if out.phase == self.phase:

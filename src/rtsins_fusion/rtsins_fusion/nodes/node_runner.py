@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import gc
 import importlib
 import signal
 import sys
@@ -93,6 +94,9 @@ def run_node(
         if node is not None:
             executor = executor_factory()
             executor.add_node(node)
+            # what start-up made (rclpy, numpy, numba: ~10^6 objects) is never garbage: out of
+            # the collector's way, so a full collection does not stall a callback for 10+ ms
+            gc.freeze()
             while not stop.is_set() and node.context.ok():
                 executor.spin_once(timeout_sec=0.1)
     except (KeyboardInterrupt, ExternalShutdownException):

@@ -101,10 +101,22 @@ def output_records(
     list
         Per output, ``(topic, bytes)`` in the order :func:`output_messages` has them.
     """
+    records: list[list[tuple[str, bytes]]] = [[] for _ in outputs]
+    for topic, i, data in iter_output_records(outputs, counters, settings, model):
+        records[i].append((topic, data))
+    return records
+
+
+def iter_output_records(
+    outputs: list[FusionOutput], counters: list[StatusCounters], settings: dict[str, Any],
+    model: str,
+) -> Iterator[tuple[str, int, bytes]]:
+    """The records of :func:`output_records` topic by topic, each topic's once it is made:
+    ``(topic, index of the output, bytes)``, odometry of every output first (what the fusion
+    node publishes as it comes: a consumer of the pose does not wait for the rest)."""
     world = settings["world_frame_id"]
     t_ns = [s_to_ns(out.t_s) for out in outputs]
     posed = [i for i, out in enumerate(outputs) if has_pose(out)]
-    records: list[list[tuple[str, bytes]]] = [[] for _ in outputs]
     if posed:
         v = pose_values([outputs[i] for i in posed])
         stamps = [t_ns[i] for i in posed]
@@ -112,17 +124,16 @@ def output_records(
         odometry = _fixed_layout(stamps, [world, settings["body_frame_id"]], np.concatenate(
             [v.position, v.quaternion_xyzw, v.pose_covariance.reshape(n, 36), v.velocity_flu,
              np.zeros((n, 3)), v.twist_covariance.reshape(n, 36)], axis=1))
+        yield from ((ODOMETRY_TOPIC, i, data) for i, data in zip(posed, odometry, strict=True))
         tip = _fixed_layout(stamps, [world], v.tip)
+        yield from ((TIP_TOPIC, i, data) for i, data in zip(posed, tip, strict=True))
         tip_cov = _fixed_layout(stamps, [world], np.concatenate(
             [v.tip, v.quaternion_xyzw, v.tip_pose_covariance.reshape(n, 36)], axis=1))
-        for k, i in enumerate(posed):
-            records[i] += [(ODOMETRY_TOPIC, odometry[k]), (TIP_TOPIC, tip[k]),
-                           (TIP_COVARIANCE_TOPIC, tip_cov[k])]
+        yield from ((TIP_COVARIANCE_TOPIC, i, data)
+                    for i, data in zip(posed, tip_cov, strict=True))
     frame = settings["filter_frame_id"]
     for i, out in enumerate(outputs):
-        records[i].append((STATUS_TOPIC, status_record(out, model, frame, counters[i],
-                                                       t_ns[i])))
-    return records
+        yield STATUS_TOPIC, i, status_record(out, model, frame, counters[i], t_ns[i])
 
 
 def _fixed_layout(stamps_ns: list[int], strings: list[str], doubles: np.ndarray) -> list[bytes]:
