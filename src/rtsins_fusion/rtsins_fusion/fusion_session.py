@@ -91,6 +91,21 @@ class FusionSession:
         outputs = self.pipeline.add_imu(sample)
         return self._watch(outputs) if outputs else outputs
 
+    def add_imu_run(
+        self, t_s: Any, gyro: Any, accel: Any, start: int = 0
+    ) -> tuple[list[FusionOutput], int]:
+        """:meth:`add_imu` of consecutive samples in bulk (offline processing).
+
+        Processes from ``start`` up to and including the next sample that gives outputs
+        (:meth:`FusionPipeline.add_imu_run`); returns them and the index to go on from, so
+        every output comes with the counters of its own sample, as one call per sample.
+        """
+        outputs, end = self.pipeline.add_imu_run(t_s, gyro, accel, start)
+        if end > start:
+            self.received["imu"] += end - start
+            self.last_stamp_s["imu"] = float(t_s[end - 1])
+        return (self._watch(outputs) if outputs else outputs), end
+
     def add_rts_msg(self, msg: Any) -> list[FusionOutput]:
         """Convert and queue one ``rtsins_msgs/RtsObservation``; return the due outputs."""
         try:

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import gc
 import math
 import sys
 import time
@@ -37,7 +38,7 @@ from rtsins_fusion import fusion_parameters
 from rtsins_fusion.bagio.cdr import decode_imu_records
 from rtsins_fusion.bagio.typestore import smartpole_typestore
 from rtsins_fusion.core.frames import FLIP_YZ
-from rtsins_fusion.core.types import FusionOutput, ImuSample
+from rtsins_fusion.core.types import FusionOutput
 from rtsins_fusion.fusion_session import FusionSession
 from rtsins_fusion.graph_profile import resolve_file
 from rtsins_fusion.graph_topics import (
@@ -176,6 +177,9 @@ def process_bag(
     total = sum(c.msgcount for c in conns)
     result.bag_duration_s = reader.duration * 1e-9 if reader.message_count else 0.0
     imu_ids = {c.id for c in conns if c.topic == settings["imu_topic"]}
+    # what is loaded now (numpy, numba, rclpy: ~10^5 objects) lives to the end: out of the
+    # collector's way, or each full collection scans it again (it doubled the time)
+    gc.freeze()
     started = time.perf_counter()
     with Writer(out_bag, version=9, storage_plugin=StoragePlugin.MCAP) as writer, \
             (out_dir / "fusion.csv").open("w", newline="") as fh:
@@ -216,35 +220,49 @@ def _process_block(
     """Feed one block of bag messages (log-time order) to the session.
 
     The IMU records are decoded in bulk (:func:`decode_imu_records`) into the core inputs
-    :func:`imu_from_msg` would make of them (bit-identical, tested); a record of another
-    layout goes through the full deserializer, and one that fails it is counted as
-    undecodable. Returns the outputs with the counters at the time they became due.
+    :func:`imu_from_msg` would make of them (bit-identical, tested) and fed in runs
+    (:meth:`FusionSession.add_imu_run`: quiet samples through the compiled kernel at once,
+    the same results as one call each); a record of another layout goes through the full
+    deserializer, and one that fails it is counted as undecodable. Returns the outputs with
+    the counters at the time they became due.
     """
     is_imu = [conn.id in imu_ids for conn, _, _ in block]
     records = decode_imu_records([raw for (_, _, raw), imu in zip(block, is_imu, strict=True)
                                   if imu])
-    t_s = (records.stamp_ns / 1e9).tolist()  # int -> float, then / 1e9: as stamp_to_s
-    gyro = list(records.gyro_flu * FLIP_YZ)  # FLU -> FRD: as flu_to_frd
-    accel = list(records.accel_flu * FLIP_YZ)
+    t_s = records.stamp_ns / 1e9  # int -> float, then / 1e9: as stamp_to_s
+    gyro = records.gyro_flu * FLIP_YZ  # FLU -> FRD: as flu_to_frd
+    accel = records.accel_flu * FLIP_YZ
     ok = records.ok.tolist()
     batches: list[tuple[list[FusionOutput], StatusCounters]] = []
-    add_imu = session.add_imu
-    k = 0
-    for (_, _, raw), imu in zip(block, is_imu, strict=True):
-        if imu and ok[k]:
-            outputs = add_imu(ImuSample(t_s[k], gyro[k], accel[k]))
-        else:
-            msg_type, add = ((Imu, session.add_imu_msg) if imu
-                             else (RtsObservation, session.add_rts_msg))
-            try:
-                msg = deserialize_message(bytes(raw), msg_type)
-            except Exception:  # a corrupt record: counted, the rest of the bag goes on
-                result.undecodable += 1
-                msg = None
-            outputs = add(msg) if msg is not None else []
-        k += imu
+    j = k = 0  # message in the block, IMU record
+    while j < len(block):
+        if is_imu[j] and ok[k]:
+            # a run of decoded IMU samples goes in bulk, each output with its own counters
+            end = k
+            while j < len(block) and is_imu[j] and ok[end]:
+                end += 1
+                j += 1
+            run = (t_s[k:end], gyro[k:end], accel[k:end])
+            i = 0
+            while i < end - k:
+                outputs, i = session.add_imu_run(*run, i)
+                if outputs:
+                    batches.append((outputs, session.counters()))
+            k = end
+            continue
+        imu = is_imu[j]
+        msg_type, add = ((Imu, session.add_imu_msg) if imu
+                         else (RtsObservation, session.add_rts_msg))
+        try:
+            msg = deserialize_message(bytes(block[j][2]), msg_type)
+        except Exception:  # a corrupt record: counted, the rest of the bag goes on
+            result.undecodable += 1
+            msg = None
+        outputs = add(msg) if msg is not None else []
         if outputs:
             batches.append((outputs, session.counters()))
+        j += 1
+        k += imu
     return batches
 
 

@@ -141,6 +141,31 @@ def _predict_members(
 
 
 predict_members = njit(cache=True)(_predict_members) if ENABLED else _predict_members
+
+
+def _predict_run(
+    x: np.ndarray, P: np.ndarray, t_s: float, stamps_s: np.ndarray, gyro: np.ndarray,
+    accel: np.ndarray, g: np.ndarray, q: np.ndarray, x_before: np.ndarray,
+    P_before: np.ndarray,
+) -> float:
+    """One filter (``x`` (1, 24), ``P`` (1, 15, 15) at ``t_s``) over consecutive samples.
+
+    Sample ``k`` (``stamps_s[k]``, ``gyro[k]``, ``accel[k]``, already checked finite and
+    later than the one before) is predicted over ``stamps_s[k] - t`` exactly as
+    :meth:`BatchEKF.predict` does it one call at a time (``t += dt`` in the same float
+    arithmetic); the state before it is saved in ``x_before[k]``, ``P_before[k]`` (the
+    pipeline's rewind history). Returns the filter time after the last sample.
+    """
+    for k in range(stamps_s.shape[0]):
+        x_before[k] = x
+        P_before[k] = P
+        dt = stamps_s[k] - t_s
+        predict_members(x, P, gyro[k:k + 1], accel[k:k + 1], dt, g, q)
+        t_s = t_s + dt
+    return t_s
+
+
+predict_run = njit(cache=True)(_predict_run) if ENABLED else _predict_run
 _warm = not ENABLED
 
 
@@ -154,4 +179,7 @@ def warm_up() -> None:
     x[0, [0, 4, 8]] = 1.0
     predict_members(x, np.eye(15)[None].copy(), np.zeros((1, 3)), np.zeros((1, 3)), 0.0025,
                     np.zeros(3), np.zeros(15))
+    predict_run(x, np.eye(15)[None].copy(), 0.0, np.full(1, 0.0025), np.zeros((1, 3)),
+                np.zeros((1, 3)), np.zeros(3), np.zeros(15), np.empty((1, 1, 24)),
+                np.empty((1, 1, 15, 15)))
     _warm = True

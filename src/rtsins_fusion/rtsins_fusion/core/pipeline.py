@@ -43,7 +43,7 @@ from rtsins_fusion.core import kernels
 from rtsins_fusion.core import observations as obs
 from rtsins_fusion.core.alignment import StaticDetector, bank_state, log_likelihood, yaw_bank
 from rtsins_fusion.core.config import FusionConfig
-from rtsins_fusion.core.filter import BatchEKF, FilterInputError
+from rtsins_fusion.core.filter import N_STATES, BatchEKF, FilterInputError
 from rtsins_fusion.core.frames import matrix_to_quaternion
 from rtsins_fusion.core.testing import EpochResult, bias_test, levels_for, tested_update
 from rtsins_fusion.core.tip import pole_axis, tilt_angle_one, tip_point_one
@@ -185,6 +185,46 @@ class _HistoryEntry:
         self.rts: list[RtsObservation] = []  # epochs processed with this sample
         self.counted: tuple[Counter[str], ...] = ()  # what processing it counted
 
+    @property
+    def first_t(self) -> float:
+        return self.sample.t_s
+
+
+class _HistoryRun:
+    """Quiet samples predicted in one kernel call, with the states before each: what
+    :class:`_HistoryEntry` objects would hold, made only when a rewind reaches them."""
+
+    __slots__ = ("P_before", "accel", "ekf", "gyro", "last_imu_t", "last_output_s",
+                 "last_update_s", "phase", "stamps", "t_s", "x_before")
+
+    def __init__(self, stamps: list[float], gyro: np.ndarray, accel: np.ndarray,
+                 x_before: np.ndarray, P_before: np.ndarray, ekf: BatchEKF, t_s: float,
+                 last_imu_t: float | None, last_output_s: float, last_update_s: float,
+                 phase: str) -> None:
+        self.stamps, self.gyro, self.accel = stamps, gyro, accel
+        self.x_before, self.P_before, self.ekf, self.t_s = x_before, P_before, ekf, t_s
+        self.last_imu_t, self.last_output_s = last_imu_t, last_output_s
+        self.last_update_s, self.phase = last_update_s, phase
+
+    @property
+    def first_t(self) -> float:
+        return self.stamps[0]
+
+    @property
+    def last_t(self) -> float:
+        return self.stamps[-1]
+
+    def entries(self) -> list[_HistoryEntry]:
+        out = []
+        t_filter, last_imu = self.t_s, self.last_imu_t
+        for k, t in enumerate(self.stamps):
+            out.append(_HistoryEntry(ImuSample(t, self.gyro[k], self.accel[k]), self.ekf,
+                                     self.x_before[k], self.P_before[k], t_filter, last_imu,
+                                     self.last_output_s, self.last_update_s, self.phase))
+            t_filter = t_filter + (t - t_filter)  # as BatchEKF.predict advances t_s
+            last_imu = t
+        return out
+
 
 class FusionPipeline:
     """Reorder buffer, alignment (leveling, yaw bank) and filter for live or replayed data.
@@ -232,6 +272,9 @@ class FusionPipeline:
         self._taken: list[RtsObservation] = []  # RTS epochs of the sample being processed
         self._redo: deque[tuple[ImuSample, tuple[Counter[str], ...]]] = deque()
         self._redo_output_s = -math.inf
+        self._redoing = False
+        # the block add_imu_run works on: (stamps array, as floats, finite samples)
+        self._run_arrays: tuple[np.ndarray | None, list[float], list[bool]] = (None, [], [])
         self._shadow_key = -1  # the counters' changes at their last snapshot
         self._shadow: tuple[Counter[str], ...] = ()
         self._static = StaticDetector(c.static_window_s, c.static_accel_tol_m_s2,
@@ -259,6 +302,107 @@ class FusionPipeline:
             return []
         self._newest_imu_s = max(self._newest_imu_s, t_s)
         return self._push(t_s, 0, ImuSample(t_s, g, a), "imu")
+
+    def add_imu_run(
+        self, t_s: np.ndarray, gyro: np.ndarray, accel: np.ndarray, start: int = 0
+    ) -> tuple[list[FusionOutput], int]:
+        """Consecutive IMU samples (offline processing) from index ``start``, in bulk.
+
+        Does what :meth:`add_imu` of each sample does, up to and including the first sample
+        that is not quiet (one that gives an output, changes the phase, is refused or
+        rewinds): the quiet samples before it (tracking, in order, nothing buffered, no
+        output due) go through the compiled kernel in one call, that one through
+        :meth:`add_imu`. Returns its outputs and the index after it, so the caller sees
+        every output at the sample that made it, as with one call per sample.
+
+        Parameters
+        ----------
+        t_s : ndarray
+            Stamps (n,), s.
+        gyro, accel : ndarray
+            Samples (n, 3), body FRD, as :class:`ImuSample` holds them.
+        start : int
+            First sample to process.
+        """
+        end, due = self._quiet_end(t_s, gyro, accel, start) if kernels.ENABLED else (start, 0)
+        if end > start:
+            self._run_quiet(t_s, gyro, accel, start, end)
+        if due:  # the run's last sample makes an output (or the phase coasting): as _process_imu
+            return self._maybe_output(self._last_imu_t), end
+        if end == len(t_s):
+            return [], end
+        return self.add_imu(ImuSample(float(t_s[end]), gyro[end], accel[end])), end + 1
+
+    def _quiet_end(self, t_s: np.ndarray, gyro: np.ndarray, accel: np.ndarray,
+                   start: int, redo: bool = False) -> tuple[int, int]:
+        """End of the run of samples from ``start`` that change nothing but the state, and 1
+        when its last sample is one that only makes an output due (else 0). ``redo``: samples
+        of the history again after a rewind (arrived and checked before)."""
+        c = self.config
+        if not self._tracking_one():
+            return start, 0
+        if not redo and (self._heap or self._redo or self._pending_rts
+                         or self._newest_s - self._in_order_since_s < c.reorder_buffer_s):
+            return start, 0
+        next_rts_s = min((o.t_s for o in self._pending_rts), default=math.inf)
+        if self._run_arrays[0] is not t_s:  # once per block of samples, not per run
+            ok = np.isfinite(t_s) & np.isfinite(gyro).all(axis=1) & np.isfinite(accel).all(axis=1)
+            self._run_arrays = (t_s, t_s.tolist(), ok.tolist())
+        _, stamps_all, finite_all = self._run_arrays
+        stop = min(len(t_s), start + 64)  # a run ends at the next output anyway (50 Hz: 8)
+        stamps, finite = stamps_all[start:stop], finite_all[start:stop]
+        last, newest = self._last_imu_t, -math.inf if redo else self._newest_s
+        gap_s, period_s = c.max_imu_gap_s, 1.0 / c.output_rate_hz if c.output_rate_hz > 0 else 0
+        coast_s = c.coast_after_s if self.phase == "tracking" else math.inf
+        last_update_s, last_output_s = self._last_update_s, self._last_output_s
+        end = start
+        # the conditions of add_imu, _push, _process_imu and _maybe_output, in their words
+        for t, ok in zip(stamps, finite, strict=True):
+            if not (ok and t >= newest and t > last and t - last <= gap_s and t < next_rts_s):
+                return end, 0
+            end += 1
+            if (t - last_update_s > coast_s
+                    or not (c.output_rate_hz > 0.0 and t - last_output_s < period_s - 1e-9)):
+                return end, 1  # predicted like the others; then _maybe_output
+            last = newest = t
+        return end, 0
+
+    def _run_quiet(self, t_s: np.ndarray, gyro: np.ndarray, accel: np.ndarray, start: int,
+                   end: int, redo: bool = False) -> None:
+        """Predict quiet samples ``start:end`` in one kernel call, with their history."""
+        ekf = self._ekf
+        m = end - start
+        key = self._counter_changes()
+        if key != self._shadow_key:
+            self._shadow = (self.rejected.copy(), self.accepted.copy(),
+                            self.test_outcomes.copy())
+            self._shadow_key = key
+        if not (ekf.P.flags.c_contiguous and ekf.P.flags.writeable):
+            ekf.P = np.array(ekf.P, dtype=float, order="C")
+        x_before = np.empty((m, 1, 24))
+        P_before = np.empty((m, 1, N_STATES, N_STATES))
+        stamps = t_s[start:end]
+        g = np.ascontiguousarray(gyro[start:end], dtype=float)
+        a = np.ascontiguousarray(accel[start:end], dtype=float)
+        t_filter = ekf.t_s
+        kernels.predict_run(ekf._x, ekf.P, t_filter, stamps, g, a, ekf.g_l, ekf._q_diag,
+                            x_before, P_before)
+        hist = self._history
+        run = _HistoryRun(stamps.tolist(), g, a, x_before, P_before, ekf, t_filter,
+                          self._last_imu_t, self._last_output_s, self._last_update_s,
+                          self.phase)
+        hist.append(run)
+        for t in run.stamps:
+            t_filter = t_filter + (t - t_filter)  # as BatchEKF.predict advances t_s
+        last_imu = run.last_t
+        ekf.t_s = t_filter
+        horizon_s = last_imu - self.config.reorder_buffer_s
+        while len(hist) > 1 and hist[1].first_t < horizon_s:
+            hist.popleft()
+        self._last_imu_t = last_imu
+        if not redo:
+            self._newest_imu_s = max(self._newest_imu_s, last_imu)
+            self._newest_by_kind[0] = self._newest_s = self._released_s = last_imu
 
     def add_rts(self, ob: RtsObservation) -> list[FusionOutput]:
         """Queue an RTS observation; returns the outputs that became due."""
@@ -404,7 +548,7 @@ class FusionPipeline:
         hist = self._history
         hist.append(entry)
         horizon_s = s.t_s - self.config.reorder_buffer_s
-        while len(hist) > 1 and hist[1].sample.t_s < horizon_s:
+        while len(hist) > 1 and hist[1].first_t < horizon_s:
             hist.popleft()
         return out
 
@@ -417,6 +561,7 @@ class FusionPipeline:
         hist = self._history
         if t_s < self._newest_s - self.config.reorder_buffer_s:
             return None
+        self._expand_history(t_s)
         i = len(hist)  # the first sample after the input: the one that covers an RTS epoch
         while i > 0 and hist[i - 1].sample.t_s > t_s:
             i -= 1
@@ -453,6 +598,20 @@ class FusionPipeline:
             self._last_output_s = self._redo_output_s
         return out
 
+    def _expand_history(self, t_s: float) -> None:
+        """Runs of the history (kept whole) into samples from the one before ``t_s`` on."""
+        hist = self._history
+        tail = []
+        while hist and hist[-1].first_t > t_s:
+            tail.append(hist.pop())
+        if hist:
+            tail.append(hist.pop())
+        for item in reversed(tail):
+            if isinstance(item, _HistoryRun):
+                hist.extend(item.entries())
+            else:
+                hist.append(item)
+
     def _undo(self, counted: tuple[Counter[str], ...]) -> None:
         """Take back what processing a sample counted (it is processed again)."""
         for counter, n in zip((self.rejected, self.accepted, self.test_outcomes), counted,
@@ -464,12 +623,43 @@ class FusionPipeline:
     def _catch_up(self) -> None:
         """Redo the samples after a rewound input (left from the call that delivered it, so
         its epoch's output leaves first); their outputs were given already."""
-        redo = self._redo
-        while redo:
-            sample, counted = redo.popleft()
-            self._undo(counted)
-            self._process_recorded(sample)
+        redo = list(self._redo)
+        self._redo.clear()
+        self._redoing = True  # outputs are not made again, only their effect on the grid
+        try:
+            i = 0
+            while i < len(redo):
+                sample, counted = redo[i]
+                if counted or not kernels.ENABLED:  # it counted something: one by one
+                    self._undo(counted)
+                    self._process_recorded(sample)
+                    i += 1
+                    continue
+                j = i
+                while j < len(redo) and not redo[j][1]:
+                    j += 1
+                i = self._redo_quiet([s for s, _ in redo[i:j]]) + i
+        finally:
+            self._redoing = False
         self._last_output_s = self._redo_output_s
+
+    def _redo_quiet(self, samples: list[ImuSample]) -> int:
+        """Redo samples that counted nothing: in kernel runs where they are quiet."""
+        t_s = np.array([s.t_s for s in samples])
+        gyro = np.array([s.gyro_rad_s for s in samples], dtype=float)
+        accel = np.array([s.accel_m_s2 for s in samples], dtype=float)
+        k = 0
+        while k < len(samples):
+            end, due = self._quiet_end(t_s, gyro, accel, k, redo=True)
+            if end > k:
+                self._run_quiet(t_s, gyro, accel, k, end, redo=True)
+                if due:
+                    self._maybe_output(self._last_imu_t)
+                k = end
+            else:
+                self._process_recorded(samples[k])
+                k += 1
+        return k
 
     # ------------------------------------------------------------------ processing
     def _process_imu(self, s: ImuSample) -> list[FusionOutput]:
@@ -630,7 +820,7 @@ class FusionPipeline:
     def _output(self, t_s: float, report: UpdateReport | None) -> FusionOutput:
         self._last_output_s = t_s
         ekf = self._ekf
-        if ekf is None:
+        if ekf is None or self._redoing:  # (a redone output is never given out)
             nan15 = np.full((15, 15), math.nan)
             return FusionOutput(
                 t_s, self.phase, False, _NAN3.copy(), _NAN3.copy(), np.full(4, math.nan),

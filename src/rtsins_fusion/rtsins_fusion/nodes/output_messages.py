@@ -8,6 +8,7 @@ Imports message classes only (no DDS). The fusion node publishes :func:`output_m
 from __future__ import annotations
 
 import math
+import struct
 from collections.abc import Iterator
 from typing import Any
 
@@ -33,7 +34,7 @@ from rtsins_msgs.msg import FilterStatus
 
 def has_pose(out: FusionOutput) -> bool:
     """True when the output carries a pose (a filter exists, even if not yet aligned)."""
-    return bool(np.all(np.isfinite(out.position_m)))
+    return all(map(math.isfinite, np.asarray(out.position_m, dtype=float).tolist()))
 
 
 def output_messages(
@@ -156,9 +157,34 @@ def _fixed_layout(stamps_ns: list[int], strings: list[str], doubles: np.ndarray)
     return [data[j * size:(j + 1) * size] for j in range(n)]
 
 
+_STATUS_TEMPLATES: dict[tuple[str, str, bool, str], bytes] = {}
+_STAMP = struct.Struct("<iI")
+_COUNTERS = struct.Struct("<4I")
+
+
 def status_record(out: FusionOutput, model: str, frame: str, counters: StatusCounters,
                   t_ns: int) -> bytes:
     """CDR of the ``rtsins_msgs/FilterStatus`` that :func:`fill_status` fills."""
+    report = out.update
+    if report is None:
+        # all but the stamp (bytes 4-12) and the four counters (the last 16) are fixed
+        key = (frame, str(out.phase), bool(out.ready), model)
+        template = _STATUS_TEMPLATES.get(key)
+        if template is None:
+            template = _STATUS_TEMPLATES[key] = _status_cdr(out, model, frame, 0, None)
+        return b"".join((template[:4], _STAMP.pack(*divmod(int(t_ns), 1_000_000_000)),
+                         template[12:-16], _COUNTERS.pack(*_counts(counters))))
+    return _status_cdr(out, model, frame, t_ns, counters)
+
+
+def _counts(counters: StatusCounters) -> tuple[int, int, int, int]:
+    return (_u32(counters.imu_samples), _u32(counters.updates),
+            _u32(counters.rejected_observations), _u32(counters.rejected_inputs))
+
+
+def _status_cdr(out: FusionOutput, model: str, frame: str, t_ns: int,
+                counters: StatusCounters | None) -> bytes:
+    """The FilterStatus field by field (zero counters when ``counters`` is None)."""
     w = CdrWriter()
     w.header(t_ns, frame)
     w.string(str(out.phase))
@@ -181,7 +207,6 @@ def status_record(out: FusionOutput, model: str, frame: str, counters: StatusCou
         w.float64(math.nan, math.nan, math.nan)
         w.boolean(False)
         w.uint32(0)  # rejected
-    for n in (counters.imu_samples, counters.updates, counters.rejected_observations,
-              counters.rejected_inputs):
-        w.uint32(_u32(n))
+    for n in (_counts(counters) if counters is not None else (0, 0, 0, 0)):
+        w.uint32(n)
     return w.getvalue()
