@@ -196,3 +196,56 @@ def test_an_input_older_than_the_history_is_stale(sim) -> None:
     ref = FusionPipeline(config)
     feed(ref, [it for it in items if it is not too_old])
     assert_same_filter(pl, ref)
+
+
+def feed_runs(pl: FusionPipeline, items: list) -> list[FusionOutput]:
+    """As offline processing feeds a bag: consecutive IMU samples through add_imu_run."""
+    out: list[FusionOutput] = []
+    k = 0
+    while k < len(items):
+        if not isinstance(items[k], ImuSample):
+            out += pl.add_rts(items[k])
+            k += 1
+            continue
+        j = k
+        while j < len(items) and isinstance(items[j], ImuSample):
+            j += 1
+        run = items[k:j]
+        t = np.array([s.t_s for s in run])
+        g = np.array([s.gyro_rad_s for s in run])
+        a = np.array([s.accel_m_s2 for s in run])
+        i = 0
+        while i < len(run):
+            outputs, i = pl.add_imu_run(t, g, a, i)
+            out += outputs
+        k = j
+    return out + pl.flush()
+
+
+def _disordered(sim) -> list:
+    items = log_order(sim)
+    k = next(k for k, it in enumerate(items) if isinstance(it, ImuSample) and it.t_s > 6.0)
+    items[k], items[k + 1] = items[k + 1], items[k]
+    k = next(k for k, it in enumerate(items) if not isinstance(it, ImuSample) and it.t_s > 7.0)
+    items.insert(k + 1, dataclasses.replace(items[k], t_s=items[k].t_s - 0.01))
+    bad = next(k for k, it in enumerate(items) if isinstance(it, ImuSample) and it.t_s > 8.0)
+    items.insert(bad, ImuSample(items[bad].t_s - 1e-4, np.array([math.nan, 0.0, 0.0]),
+                                items[bad].accel_m_s2))
+    return items
+
+
+@pytest.mark.parametrize("order", [stamp_order, log_order, _disordered])
+@pytest.mark.parametrize("rate_hz", [50.0, 0.0])
+def test_runs_of_samples_give_what_one_call_each_gives(sim, order, rate_hz) -> None:
+    """add_imu_run (quiet samples in one kernel call) = add_imu per sample: every output,
+    the counters and the final state, also with rewinds, disorder and a bad sample."""
+    items = order(sim)
+    config = dataclasses.replace(sim.scenario.fusion_config(), output_rate_hz=rate_hz)
+    one, runs = FusionPipeline(config), FusionPipeline(config)
+    a, b = flat(feed(one, items)), feed_runs(runs, items)
+    assert len(a) == len(b) > 100
+    for x, y in zip(a, b, strict=True):
+        assert_same_output(x, y)
+    assert_same_filter(one, runs)
+    assert one.rejected == runs.rejected and one.accepted == runs.accepted
+    assert one.test_outcomes == runs.test_outcomes
