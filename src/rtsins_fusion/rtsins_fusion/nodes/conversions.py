@@ -221,14 +221,19 @@ class PoseValues:
         return tip_pose_covariances_enu(*self._tip_inputs)
 
 
+def _stacked(outs: list[FusionOutput], name: str) -> np.ndarray:
+    """One field of the outputs as one array with a leading axis (the same values)."""
+    if len(outs) == 1:
+        return np.asarray(getattr(outs[0], name), dtype=float)[None]
+    return np.stack([np.asarray(getattr(o, name), dtype=float) for o in outs])
+
+
 def pose_values(outs: list[FusionOutput]) -> PoseValues:
     """The message values of outputs that have a pose, computed for all of them at once."""
-    P = np.stack([np.asarray(o.covariance, dtype=float) for o in outs])
-    q = np.stack([np.asarray(o.quaternion_wxyz, dtype=float) for o in outs])
-    r = np.stack([np.asarray(o.position_m, dtype=float) for o in outs])
-    tip = np.stack([np.asarray(o.tip_m, dtype=float) for o in outs])
-    v, twist_cov = twists_flu(q, np.stack([np.asarray(o.velocity_m_s) for o in outs]), P)
-    tip_cov = np.stack([np.asarray(o.tip_covariance_m2, dtype=float) for o in outs])
+    P, q, r, tip, vel, tip_cov = (_stacked(outs, name) for name in (
+        "covariance", "quaternion_wxyz", "position_m", "tip_m", "velocity_m_s",
+        "tip_covariance_m2"))
+    v, twist_cov = twists_flu(q, vel, P)
     return PoseValues(
         position=r * FLIP_YZ,
         quaternion_xyzw=quaternions_enu_flu_xyzw(q),

@@ -137,15 +137,32 @@ def iter_output_records(
         yield STATUS_TOPIC, i, status_record(out, model, frame, counters[i], t_ns[i])
 
 
+_PREFIXES: dict[tuple[str, ...], bytes] = {}
+_STAMP = struct.Struct("<iI")
+
+
+def _prefix(strings: tuple[str, ...]) -> bytes:
+    """CDR of a Header (stamp 0) and more strings, aligned for float64s to follow."""
+    prefix = _PREFIXES.get(strings)
+    if prefix is None:
+        w = CdrWriter()
+        w.header(0, strings[0])
+        for text in strings[1:]:
+            w.string(text)
+        w.float64()  # align to 8: the doubles follow without gaps
+        prefix = _PREFIXES[strings] = w.getvalue()
+    return prefix
+
+
 def _fixed_layout(stamps_ns: list[int], strings: list[str], doubles: np.ndarray) -> list[bytes]:
     """Records of a message that is a Header, more strings, then only float64 fields."""
-    w = CdrWriter()
-    w.header(0, strings[0])
-    for text in strings[1:]:
-        w.string(text)
-    w.float64()  # align to 8: the doubles follow without gaps
-    prefix = np.frombuffer(w.getvalue(), dtype=np.uint8)
     n, k = doubles.shape
+    if n == 1:  # one output (the fusion node): the same bytes without the table
+        sec, nsec = divmod(stamps_ns[0], 1_000_000_000)
+        head = _prefix(tuple(strings))
+        return [b"".join((head[:4], _STAMP.pack(sec, nsec), head[12:],
+                          np.ascontiguousarray(doubles[0], dtype="<f8").tobytes()))]
+    prefix = np.frombuffer(_prefix(tuple(strings)), dtype=np.uint8)
     size = prefix.size + 8 * k
     table = np.empty((n, size), dtype=np.uint8)
     table[:, :prefix.size] = prefix
@@ -158,7 +175,6 @@ def _fixed_layout(stamps_ns: list[int], strings: list[str], doubles: np.ndarray)
 
 
 _STATUS_TEMPLATES: dict[tuple[str, str, bool, str], bytes] = {}
-_STAMP = struct.Struct("<iI")
 _COUNTERS = struct.Struct("<4I")
 
 
