@@ -81,7 +81,8 @@ def test_faults_are_counted_reported_and_survived(tmp: Path) -> None:
     bag, params = tmp / "faulty", write_params(tmp)
     faulty_bag(bag)
     log = launch(bag, params, tmp / "live")
-    offline = process_bag(bag, tmp / "offline", read_parameters_file(params), progress=False)
+    offline = process_bag(bag, tmp / "offline", read_parameters_file(params), progress=False,
+                          order="received")  # as the replay gets them
     expected = {"imu_nonfinite": 3, "rts_nonfinite": 1, "imu_stale": 1, "rts_stale": 1,
                 "imu_gap": 1}
     assert {k: offline.rejected.get(k, 0) for k in BAD_KEYS} == expected

@@ -55,7 +55,8 @@ def run(tmp_path_factory: pytest.TempPathFactory) -> dict:
     write_simulated_bag(bag, duration_s=DURATION_S)
     params = write_test_params(tmp)
     log = launch_replay(bag, params, tmp / "live")
-    offline = process_bag(bag, tmp / "offline", read_parameters_file(params), progress=False)
+    offline = process_bag(bag, tmp / "offline", read_parameters_file(params), progress=False,
+                          order="received")  # as the replay gets them
     return {"log": log, "live": tmp / "live", "offline": offline,
             "offline_bag": tmp / "offline" / "fusion_bag"}
 

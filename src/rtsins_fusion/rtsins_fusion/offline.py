@@ -48,7 +48,13 @@ from rtsins_fusion.graph_topics import (
     TIP_TOPIC,
     TOPIC_TYPES,
 )
-from rtsins_fusion.nodes.conversions import StatusCounters, quaternions_enu_flu_xyzw, s_to_ns
+from rtsins_fusion.nodes.conversions import (
+    StatusCounters,
+    imu_from_msg,
+    quaternions_enu_flu_xyzw,
+    s_to_ns,
+    stamp_to_s,
+)
 from rtsins_fusion.nodes.output_messages import has_pose, output_records
 from rtsins_msgs.msg import RtsObservation
 
@@ -121,6 +127,7 @@ def process_bag(
     out_dir: Path,
     params: dict[str, Any],
     progress: bool = True,
+    order: str = "stamp",
 ) -> OfflineResult:
     """Run the fusion over ``bag``; write ``out_dir/fusion_bag`` and ``out_dir/fusion.csv``.
 
@@ -134,12 +141,20 @@ def process_bag(
         Fusion node parameters (as read by :func:`fusion_parameters.read_parameters_file`).
     progress : bool
         Show a tqdm progress bar on stderr.
+    order : str
+        ``"stamp"``: the inputs in stamp order (sorted within ``reorder_buffer_s``, the lag
+        the live graph tolerates): no input is late, so every output is final, the filter's
+        estimate with all epochs up to its stamp. ``"received"``: in the bag's log-time order,
+        as a replay through the live graph gets them, with the same outputs (the live node's
+        predictions until a late RTS epoch arrives included).
 
     Raises
     ------
     OfflineError
         For a bag that cannot be opened or parameters the core refuses.
     """
+    if order not in ("stamp", "received"):
+        raise OfflineError(f"order must be 'stamp' or 'received', got {order!r}")
     try:
         config = fusion_parameters.fusion_config(params)
     except ValueError as exc:
@@ -190,14 +205,22 @@ def process_bag(
         bar = tqdm(total=total, unit="msg", disable=not progress, file=sys.stderr,
                    desc=f"fusion {bag.name}")
         messages = reader.messages(connections=conns)
+        held = _Held.empty() if order == "stamp" else None
         while True:
             # a block of the bag at a time: bulk decoding, bounded memory
             block = list(islice(messages, BLOCK_MESSAGES))
             if not block:
                 break
-            batches = _process_block(block, imu_ids, session, result)
+            if held is None:
+                batches = _process_block(block, imu_ids, session, result)
+            else:
+                batches, held = _process_in_stamp_order(block, imu_ids, session, result, held,
+                                                        config.reorder_buffer_s)
             _write_outputs(batches, settings, config.model, writer, out_conns, table, result)
             bar.update(len(block))
+        if held is not None:  # the rest, in order: nothing can come before it any more
+            batches, _ = _process_in_stamp_order([], imu_ids, session, result, held, -math.inf)
+            _write_outputs(batches, settings, config.model, writer, out_conns, table, result)
         flushed = session.flush()
         _write_outputs([(flushed, session.counters())], settings, config.model, writer,
                        out_conns, table, result)
@@ -242,12 +265,7 @@ def _process_block(
             while j < len(block) and is_imu[j] and ok[end]:
                 end += 1
                 j += 1
-            run = (t_s[k:end], gyro[k:end], accel[k:end])
-            i = 0
-            while i < end - k:
-                outputs, i = session.add_imu_run(*run, i)
-                if outputs:
-                    batches.append((outputs, session.counters()))
+            _feed_imu(session, t_s[k:end], gyro[k:end], accel[k:end], batches)
             k = end
             continue
         imu = is_imu[j]
@@ -264,6 +282,97 @@ def _process_block(
         j += 1
         k += imu
     return batches
+
+
+@dataclass
+class _Held:
+    """Inputs of the bag read but not processed yet: younger than the newest stamp less
+    ``reorder_buffer_s``, so a later block may still hold something older."""
+
+    t_s: np.ndarray  # IMU stamps (n,)
+    gyro: np.ndarray  # (n, 3) FRD
+    accel: np.ndarray
+    rts: list[tuple[float, Any]]  # (stamp, message)
+
+    @staticmethod
+    def empty() -> _Held:
+        return _Held(np.empty(0), np.empty((0, 3)), np.empty((0, 3)), [])
+
+
+def _process_in_stamp_order(
+    block: list[tuple[Any, int, bytes]],
+    imu_ids: set[int],
+    session: FusionSession,
+    result: OfflineResult,
+    held: _Held,
+    lag_s: float,
+) -> tuple[list[tuple[list[FusionOutput], StatusCounters]], _Held]:
+    """Feed the inputs of ``held`` and ``block`` that are older than the newest stamp less
+    ``lag_s`` to the session in stamp order (IMU before RTS at equal stamps); hold the rest
+    (``lag_s = -inf``: all of them).
+
+    IMU records are decoded in bulk as in :func:`_process_block` (another layout goes through
+    the deserializer and :func:`imu_from_msg`); RTS messages are deserialized. An input older
+    than what was processed already (beyond ``lag_s``) reaches the session late, as it
+    would the live node, and is counted stale there.
+    """
+    is_imu = [conn.id in imu_ids for conn, _, _ in block]
+    records = decode_imu_records([raw for (_, _, raw), imu in zip(block, is_imu, strict=True)
+                                  if imu])
+    t_list = [held.t_s, records.stamp_ns / 1e9]
+    gyro_list = [held.gyro, records.gyro_flu * FLIP_YZ]
+    accel_list = [held.accel, records.accel_flu * FLIP_YZ]
+    keep = records.ok.copy()
+    rts = list(held.rts)
+    k = 0
+    for (_, _, raw), imu in zip(block, is_imu, strict=True):
+        if imu and keep[k]:
+            k += 1
+            continue
+        try:
+            msg = deserialize_message(bytes(raw), Imu if imu else RtsObservation)
+        except Exception:  # a corrupt record: counted, the rest of the bag goes on
+            result.undecodable += 1
+            msg = None
+        if msg is not None and not imu:
+            rts.append((stamp_to_s(msg.header.stamp), msg))
+        elif msg is not None:  # an IMU record of another layout
+            sample = imu_from_msg(msg)
+            t_list.append(np.array([sample.t_s]))
+            gyro_list.append(np.asarray(sample.gyro_rad_s, dtype=float)[None])
+            accel_list.append(np.asarray(sample.accel_m_s2, dtype=float)[None])
+        k += imu
+    ok = np.concatenate([np.ones(len(held.t_s), bool), keep, np.ones(len(t_list) - 2, bool)])
+    t_s = np.concatenate(t_list)[ok]
+    gyro, accel = np.concatenate(gyro_list)[ok], np.concatenate(accel_list)[ok]
+    sort = np.argsort(t_s, kind="stable")
+    t_s, gyro, accel = t_s[sort], gyro[sort], accel[sort]
+    rts.sort(key=lambda item: item[0])
+    newest_s = max(t_s[-1] if len(t_s) else -math.inf, rts[-1][0] if rts else -math.inf)
+    horizon_s = newest_s - lag_s
+    n_imu = int(np.searchsorted(t_s, horizon_s, side="left"))
+    n_rts = sum(1 for t, _ in rts if t < horizon_s)
+    batches: list[tuple[list[FusionOutput], StatusCounters]] = []
+    start = 0
+    for stamp_s, msg in rts[:n_rts]:
+        stop = int(np.searchsorted(t_s[:n_imu], stamp_s, side="right"))
+        _feed_imu(session, t_s[start:stop], gyro[start:stop], accel[start:stop], batches)
+        outputs = session.add_rts_msg(msg)
+        if outputs:
+            batches.append((outputs, session.counters()))
+        start = stop
+    _feed_imu(session, t_s[start:n_imu], gyro[start:n_imu], accel[start:n_imu], batches)
+    return batches, _Held(t_s[n_imu:], gyro[n_imu:], accel[n_imu:], rts[n_rts:])
+
+
+def _feed_imu(session: FusionSession, t_s: np.ndarray, gyro: np.ndarray, accel: np.ndarray,
+              batches: list[tuple[list[FusionOutput], StatusCounters]]) -> None:
+    """Consecutive IMU samples through :meth:`FusionSession.add_imu_run`."""
+    i = 0
+    while i < len(t_s):
+        outputs, i = session.add_imu_run(t_s, gyro, accel, i)
+        if outputs:
+            batches.append((outputs, session.counters()))
 
 
 def _write_outputs(
@@ -308,11 +417,15 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--params", default=None,
                         help="fusion parameters YAML (default: rtsins_fusion config/fusion.yaml)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    parser.add_argument("--as-received", action="store_true",
+                        help="process in the bag's log-time order, as a replay through the "
+                             "live graph does (default: stamp order, every output final)")
     args = parser.parse_args(argv)
     out_dir = args.out or args.bag.with_name(args.bag.name + "_fusion")
     try:
         result = process_bag(args.bag, out_dir, load_params(args.params),
-                             progress=not args.no_progress)
+                             progress=not args.no_progress,
+                             order="received" if args.as_received else "stamp")
     except OfflineError as exc:
         print(f"smartpole-offline: error: {exc}", file=sys.stderr)
         return 1

@@ -12,6 +12,7 @@ import pytest
 from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import Imu
 
+from rtsins_fusion import offline
 from rtsins_fusion.bagio.cdr import decode_imu_records
 from rtsins_fusion.bagio.from_rclpy import to_rosbags
 from rtsins_fusion.bagio.input_bag import write_simulated_bag
@@ -110,35 +111,45 @@ def params() -> dict:
     return values
 
 
-def per_message_run(bag: Path) -> tuple[FusionSession, list]:
-    """The fusion node's path: every record deserialized by rclpy, FusionSession.add_*_msg."""
+def per_message_run(bag: Path, stamp_order: bool = False) -> tuple[FusionSession, list]:
+    """The fusion node's path: every record deserialized by rclpy, FusionSession.add_*_msg
+    (in the bag's order, or sorted by stamp with IMU before RTS at equal stamps)."""
     from rosbags.rosbag2 import Reader
 
     values = params()
     settings, _ = split(values)
-    session = FusionSession(fusion_config(values), float(settings["max_coast_s"]))
-    outputs = []
+    session = FusionSession(fusion_config(values), float(settings["max_coast_s"]),
+                            int(settings["max_rejected_epochs"]))
     with Reader(bag) as reader:
-        for conn, _, raw in reader.messages():
-            if conn.topic == IMU_TOPIC:
-                new = session.add_imu_msg(deserialize_message(bytes(raw), Imu))
-            else:
-                new = session.add_rts_msg(deserialize_message(bytes(raw), RtsObservation))
-            if new:
-                counters = session.counters()
-                outputs += [(out, counters) for out in new]
+        msgs = [deserialize_message(bytes(raw), Imu if conn.topic == IMU_TOPIC
+                                    else RtsObservation) for conn, _, raw in reader.messages()]
+    if stamp_order:
+        msgs.sort(key=lambda m: (m.header.stamp.sec, m.header.stamp.nanosec,
+                                 not isinstance(m, Imu)))
+    outputs = []
+    for msg in msgs:
+        new = session.add_imu_msg(msg) if isinstance(msg, Imu) else session.add_rts_msg(msg)
+        if new:
+            counters = session.counters()
+            outputs += [(out, counters) for out in new]
     flushed = session.flush()
     counters = session.counters()
     return session, outputs + [(out, counters) for out in flushed]
 
 
-def test_offline_equals_the_per_message_path(bag: Path, tmp_path: Path) -> None:
-    """The fusion bag and CSV of process_bag are, byte for byte, what the node's path makes."""
+@pytest.mark.parametrize(("order", "block"), [("received", 8192), ("stamp", 8192),
+                                              ("received", 300), ("stamp", 300)])
+def test_offline_equals_the_per_message_path(bag: Path, tmp_path: Path, order: str, block: int,
+                                             monkeypatch: pytest.MonkeyPatch) -> None:
+    """The fusion bag and CSV of process_bag are, byte for byte, what the node's path makes
+    of the same messages in the same order: the bag's, or sorted by stamp (also across the
+    blocks process_bag reads the bag in)."""
+    monkeypatch.setattr(offline, "BLOCK_MESSAGES", block)
     store = smartpole_typestore()
     values = params()
     settings, _ = split(values)
-    result = process_bag(bag, tmp_path / "out", values, progress=False)
-    session, outputs = per_message_run(bag)
+    result = process_bag(bag, tmp_path / "out", values, progress=False, order=order)
+    session, outputs = per_message_run(bag, stamp_order=order == "stamp")
     assert result.outputs == len(outputs) > 100
     assert result.rejected == session.rejected() and result.inputs == dict(session.received)
     written = raw_messages(tmp_path / "out" / "fusion_bag")
