@@ -70,7 +70,8 @@ def _percentile(values: list[float], q: float) -> float:
     return ordered[k]
 
 
-def bench_latency(params_file: Path, rts_latency_s: float = RTS_LATENCY_S) -> dict:
+def bench_latency(params_file: Path, rts_latency_s: float = RTS_LATENCY_S,
+                  node: str = "fusion") -> dict:
     """RTS published -> /fusion/odometry of that epoch received, ms, between three processes.
 
     This process plays the inputs; the fusion node and a receiver (``receive``, a node that
@@ -84,6 +85,10 @@ def bench_latency(params_file: Path, rts_latency_s: float = RTS_LATENCY_S) -> di
         Parameter file of the fusion node.
     rts_latency_s : float
         Host time of publishing an RTS observation after its stamp (IMU: 2 ms).
+    node : str
+        ``"fusion"``, or ``"echo"`` for the floor of the same graph: a node that takes the
+        same inputs and sends each RTS observation's bytes straight on as its
+        ``/fusion/odometry`` (same header stamp), i.e. DDS and rclpy without the fusion.
     """
     import dataclasses
     import json
@@ -105,11 +110,11 @@ def bench_latency(params_file: Path, rts_latency_s: float = RTS_LATENCY_S) -> di
     domain = random.randint(120, 230)
     env = dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
     received_file = params_file.with_name(f"received_{domain}.json")
-    fusion = subprocess.Popen(
-        [sys.executable, "-m", "rtsins_fusion.nodes.fusion_node", "--ros-args",
-         "--params-file", str(params_file)],
-        env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-    )
+    command = (["-m", "rtsins_fusion.nodes.fusion_node", "--ros-args", "--params-file",
+                str(params_file)] if node == "fusion" else ["-m", "rtsins_fusion.bench_graph",
+                                                           "echo"])
+    fusion = subprocess.Popen([sys.executable, *command], env=env,
+                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     receiver = subprocess.Popen(
         [sys.executable, "-m", "rtsins_fusion.bench_graph", "receive", str(received_file)],
         env=env, stdout=subprocess.DEVNULL,
@@ -186,6 +191,35 @@ def _match(published: dict[int, float], received: list[list[float]]) -> list[flo
     return out
 
 
+def echo() -> int:
+    """The floor's stand-in for the fusion node: every RTS observation's CDR bytes go out
+    at once as ``/fusion/odometry`` (the header stamp sits where the receiver reads it)."""
+    import rclpy
+    from nav_msgs.msg import Odometry
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from rclpy.signals import SignalHandlerOptions
+    from sensor_msgs.msg import Imu
+
+    from rtsins_fusion.nodes.node_runner import make_executor
+    from rtsins_msgs.msg import RtsObservation
+
+    rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
+    node = rclpy.create_node("bench_graph_echo")
+    qos = QoSProfile(depth=2000, reliability=ReliabilityPolicy.RELIABLE)
+    pub = node.create_publisher(Odometry, "/fusion/odometry", qos)
+    node.create_subscription(RtsObservation, "/rts/observation", pub.publish, qos, raw=True)
+    node.create_subscription(Imu, "/imu/data", lambda _: None, qos, raw=True)
+    stop = threading.Event()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: stop.set())
+    executor = make_executor()
+    executor.add_node(node)
+    gc.freeze()
+    while not stop.is_set():
+        executor.spin_once(timeout_sec=0.1)
+    return 0
+
+
 def receive(out_file: Path) -> int:
     """The receiver process: note ``[stamp_ns, time.time()]`` of every /fusion/odometry,
     write them to ``out_file`` (JSON) on SIGINT/SIGTERM."""
@@ -230,7 +264,11 @@ def run() -> dict:
         params_file, params = _params_file(directory)
         offline = bench_offline(directory, params)
         graph = bench_latency(params_file)
+        # the same graph with a node that only passes the RTS bytes on: what DDS, rclpy
+        # and this machine cost by themselves, measured in the same run
+        floor = bench_latency(params_file, node="echo")
     graph["reorder_buffer_s"] = params["reorder_buffer_s"]
+    graph["floor_latency_ms"] = floor["latency_ms"]
     return {"offline": offline, "graph": graph}
 
 
@@ -239,4 +277,6 @@ if __name__ == "__main__":
 
     if len(sys.argv) == 3 and sys.argv[1] == "receive":
         raise SystemExit(receive(Path(sys.argv[2])))
+    if len(sys.argv) == 2 and sys.argv[1] == "echo":
+        raise SystemExit(echo())
     print(json.dumps(run(), indent=2))
