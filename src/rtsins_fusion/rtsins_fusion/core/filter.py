@@ -29,6 +29,7 @@ import numpy as np
 
 from rtsins_fusion.core import kernels
 from rtsins_fusion.core.frames import exp_so3, skew
+from rtsins_fusion.core.kernels import rodrigues
 from rtsins_fusion.core.strapdown import mechanize
 
 N_STATES = 15
@@ -68,21 +69,6 @@ class ImuNoise:
                 np.full(3, self.gyro_bias_rad_s_sqrt_s**2),
             ]
         )
-
-
-def rodrigues(ux: float, uy: float, uz: float) -> tuple[float, ...]:
-    """``Exp([u]x)`` in plain floats, row-major 9-tuple: ``I + a K + b K^2``."""
-    th2 = ux * ux + uy * uy + uz * uz
-    if th2 < 1e-12:
-        a, b = 1.0 - th2 / 6.0, 0.5 - th2 / 24.0
-    else:
-        th = math.sqrt(th2)
-        a, b = math.sin(th) / th, (1.0 - math.cos(th)) / th2
-    d = 1.0 - b * th2  # K^2 = u u^T - th2 I
-    bxy, bxz, byz = b * ux * uy, b * ux * uz, b * uy * uz
-    return (d + b * ux * ux, bxy - a * uz, bxz + a * uy,
-            bxy + a * uz, d + b * uy * uy, byz - a * ux,
-            bxz - a * uy, byz + a * ux, d + b * uz * uz)
 
 
 class FilterInputError(ValueError):

@@ -33,6 +33,56 @@ except ImportError:  # pragma: no cover - exercised with SMARTPOLE_NO_NUMBA=1
 ENABLED = njit is not None
 
 
+def rodrigues(ux: float, uy: float, uz: float) -> tuple[float, ...]:
+    """``Exp([u]x)`` in plain floats, row-major 9-tuple: ``I + a K + b K^2`` (Rodrigues).
+
+    The attitude step of F-eq 2 with the exact exponential; plain Python for the numpy
+    paths, compiled into the kernel (one source for both).
+    """
+    th2 = ux * ux + uy * uy + uz * uz
+    if th2 < 1e-12:
+        a, b = 1.0 - th2 / 6.0, 0.5 - th2 / 24.0
+    else:
+        th = math.sqrt(th2)
+        a, b = math.sin(th) / th, (1.0 - math.cos(th)) / th2
+    d = 1.0 - b * th2  # K^2 = u u^T - th2 I
+    bxy, bxz, byz = b * ux * uy, b * ux * uz, b * uy * uz
+    return (d + b * ux * ux, bxy - a * uz, bxz + a * uy,
+            bxy + a * uz, d + b * uy * uy, byz - a * ux,
+            bxz - a * uy, byz + a * ux, d + b * uz * uz)
+
+
+def _a_times(c: np.ndarray, fl: np.ndarray, dt: float, u: np.ndarray, out: np.ndarray) -> None:
+    """``out = A u`` for the rows of ``A = F tau`` that are not zero (0-8), F-eq 5-7.
+
+    ``A`` has ``-C tau`` in the attitude/gyro-bias and velocity/accel-bias blocks (``c`` the
+    attitude at the start, row-major), ``-[f_l]x tau`` in velocity/attitude and ``I tau`` in
+    position/velocity; ``u`` is a 15-vector (a column of ``P``, or of ``(A P)^T``).
+    """
+    f0, f1, f2 = fl[0], fl[1], fl[2]
+    p0, p1, p2 = u[0], u[1], u[2]
+    for i in range(3):
+        ci0, ci1, ci2 = c[3 * i], c[3 * i + 1], c[3 * i + 2]
+        out[i] = -dt * (ci0 * u[12] + ci1 * u[13] + ci2 * u[14])
+        out[6 + i] = dt * u[3 + i]
+        ba_part = ci0 * u[9] + ci1 * u[10] + ci2 * u[11]
+        # -[f_l]x phi: rows (0, -f2, f1), (f2, 0, -f0), (-f1, f0, 0)
+        if i == 0:
+            sk = -f2 * p1 + f1 * p2
+        elif i == 1:
+            sk = f2 * p0 - f0 * p2
+        else:
+            sk = -f1 * p0 + f0 * p1
+        out[3 + i] = -dt * (sk + ba_part)
+
+
+if ENABLED:  # the kernel calls the compiled forms of both
+    rodrigues_compiled = njit(cache=True)(rodrigues)
+    _a_times = njit(cache=True)(_a_times)
+else:  # pragma: no cover
+    rodrigues_compiled = rodrigues
+
+
 def _predict_members(
     x: np.ndarray, P: np.ndarray, gyro: np.ndarray, accel: np.ndarray, dt: float,
     g: np.ndarray, q: np.ndarray,
@@ -51,11 +101,11 @@ def _predict_members(
             if not (math.isfinite(gyro[k, i]) and math.isfinite(accel[k, i])):
                 return False
     c = np.empty(9)
-    e = np.empty(9)
     cn = np.empty(9)
     fl = np.empty(3)
     ap = np.empty((9, 15))
     b = np.empty((9, 9))
+    col = np.empty(9)
     for n in range(n_members):
         s = n if m > 1 else 0
         xn = x[n]
@@ -64,19 +114,7 @@ def _predict_members(
             c[i] = xn[i]
         wx, wy, wz = gyro[s, 0] - xn[21], gyro[s, 1] - xn[22], gyro[s, 2] - xn[23]
         fx, fy, fz = accel[s, 0] - xn[18], accel[s, 1] - xn[19], accel[s, 2] - xn[20]
-        # Exp([u]x) = I + a K + b K^2 (Rodrigues), K^2 = u u^T - th2 I
-        ux, uy, uz = wx * dt, wy * dt, wz * dt
-        th2 = ux * ux + uy * uy + uz * uz
-        if th2 < 1e-12:
-            sa, sb = 1.0 - th2 / 6.0, 0.5 - th2 / 24.0
-        else:
-            th = math.sqrt(th2)
-            sa, sb = math.sin(th) / th, (1.0 - math.cos(th)) / th2
-        d = 1.0 - sb * th2
-        bxy, bxz, byz = sb * ux * uy, sb * ux * uz, sb * uy * uz
-        e[0], e[1], e[2] = d + sb * ux * ux, bxy - sa * uz, bxz + sa * uy
-        e[3], e[4], e[5] = bxy + sa * uz, d + sb * uy * uy, byz - sa * ux
-        e[6], e[7], e[8] = bxz - sa * uy, byz + sa * ux, d + sb * uz * uz
+        e = rodrigues_compiled(wx * dt, wy * dt, wz * dt)
         for i in range(3):
             for j in range(3):
                 cn[3 * i + j] = (c[3 * i] * e[j] + c[3 * i + 1] * e[3 + j]
@@ -93,38 +131,12 @@ def _predict_members(
         for i in range(9):
             xn[i] = cn[i]
         xn[15], xn[16], xn[17] = wx, wy, wz
-        # A P for the rows of A that are not zero (0-8), F-eq 5-7 with the start attitude c
-        f0, f1, f2 = fl[0], fl[1], fl[2]
-        for j in range(15):
-            p0, p1, p2 = pn[0, j], pn[1, j], pn[2, j]
-            for i in range(3):
-                ci0, ci1, ci2 = c[3 * i], c[3 * i + 1], c[3 * i + 2]
-                ap[i, j] = -dt * (ci0 * pn[12, j] + ci1 * pn[13, j] + ci2 * pn[14, j])
-                ap[6 + i, j] = dt * pn[3 + i, j]
-                ba_part = ci0 * pn[9, j] + ci1 * pn[10, j] + ci2 * pn[11, j]
-                # -[f_l]x phi: rows (0, -f2, f1), (f2, 0, -f0), (-f1, f0, 0)
-                if i == 0:
-                    sk = -f2 * p1 + f1 * p2
-                elif i == 1:
-                    sk = f2 * p0 - f0 * p2
-                else:
-                    sk = -f1 * p0 + f0 * p1
-                ap[3 + i, j] = -dt * (sk + ba_part)
-        # A P A^T = A (A P)^T, rows and columns 0-8
-        for k in range(9):
-            a0, a1, a2 = ap[k, 0], ap[k, 1], ap[k, 2]
-            for i in range(3):
-                ci0, ci1, ci2 = c[3 * i], c[3 * i + 1], c[3 * i + 2]
-                b[i, k] = -dt * (ci0 * ap[k, 12] + ci1 * ap[k, 13] + ci2 * ap[k, 14])
-                b[6 + i, k] = dt * ap[k, 3 + i]
-                ba_part = ci0 * ap[k, 9] + ci1 * ap[k, 10] + ci2 * ap[k, 11]
-                if i == 0:
-                    sk = -f2 * a1 + f1 * a2
-                elif i == 1:
-                    sk = f2 * a0 - f0 * a2
-                else:
-                    sk = -f1 * a0 + f0 * a1
-                b[3 + i, k] = -dt * (sk + ba_part)
+        for j in range(15):  # A P (rows 0-8)
+            _a_times(c, fl, dt, pn[:, j], col)
+            ap[:, j] = col
+        for k in range(9):  # A P A^T = A (A P)^T, rows and columns 0-8
+            _a_times(c, fl, dt, ap[k, :], col)
+            b[:, k] = col
         # P + AP + (AP)^T + A P A^T: symmetric by construction (P is)
         for r in range(9):
             for k in range(r, 9):
