@@ -45,6 +45,7 @@ from rtsins_fusion.core.alignment import StaticDetector, bank_state, log_likelih
 from rtsins_fusion.core.config import FusionConfig
 from rtsins_fusion.core.filter import N_STATES, BatchEKF, FilterInputError
 from rtsins_fusion.core.frames import matrix_to_quaternion
+from rtsins_fusion.core.history import HistoryEntry, HistoryRun, Tally
 from rtsins_fusion.core.testing import EpochResult, bias_test, levels_for, tested_update
 from rtsins_fusion.core.tip import pole_axis, tilt_angle_one, tip_point_one
 from rtsins_fusion.core.types import FusionOutput, ImuSample, RtsObservation, UpdateReport
@@ -145,87 +146,6 @@ def _spherical_update_one(
     return res, names, {}
 
 
-class _Tally(Counter):
-    """A Counter that counts its own changes: one integer tells whether anything was counted."""
-
-    changes = 0
-
-    def __setitem__(self, key: str, value: int) -> None:
-        self.changes += 1
-        super().__setitem__(key, value)
-
-    def __delitem__(self, key: str) -> None:
-        self.changes += 1
-        super().__delitem__(key)
-
-
-class _HistoryEntry:
-    """One IMU sample processed while tracking and the pipeline's state before it."""
-
-    __slots__ = (
-        "P",
-        "counted",
-        "ekf",
-        "last_imu_t",
-        "last_output_s",
-        "last_update_s",
-        "phase",
-        "rts",
-        "sample",
-        "t_s",
-        "x",
-    )
-
-    def __init__(self, sample: ImuSample, ekf: BatchEKF, x: np.ndarray, P: np.ndarray,
-                 t_s: float, last_imu_t: float | None, last_output_s: float,
-                 last_update_s: float, phase: str) -> None:
-        self.sample, self.ekf, self.x, self.P, self.t_s = sample, ekf, x, P, t_s
-        self.last_imu_t, self.last_output_s = last_imu_t, last_output_s
-        self.last_update_s, self.phase = last_update_s, phase
-        self.rts: list[RtsObservation] = []  # epochs processed with this sample
-        self.counted: tuple[Counter[str], ...] = ()  # what processing it counted
-
-    @property
-    def first_t(self) -> float:
-        return self.sample.t_s
-
-
-class _HistoryRun:
-    """Quiet samples predicted in one kernel call, with the states before each: what
-    :class:`_HistoryEntry` objects would hold, made only when a rewind reaches them."""
-
-    __slots__ = ("P_before", "accel", "ekf", "gyro", "last_imu_t", "last_output_s",
-                 "last_update_s", "phase", "stamps", "t_s", "x_before")
-
-    def __init__(self, stamps: list[float], gyro: np.ndarray, accel: np.ndarray,
-                 x_before: np.ndarray, P_before: np.ndarray, ekf: BatchEKF, t_s: float,
-                 last_imu_t: float | None, last_output_s: float, last_update_s: float,
-                 phase: str) -> None:
-        self.stamps, self.gyro, self.accel = stamps, gyro, accel
-        self.x_before, self.P_before, self.ekf, self.t_s = x_before, P_before, ekf, t_s
-        self.last_imu_t, self.last_output_s = last_imu_t, last_output_s
-        self.last_update_s, self.phase = last_update_s, phase
-
-    @property
-    def first_t(self) -> float:
-        return self.stamps[0]
-
-    @property
-    def last_t(self) -> float:
-        return self.stamps[-1]
-
-    def entries(self) -> list[_HistoryEntry]:
-        out = []
-        t_filter, last_imu = self.t_s, self.last_imu_t
-        for k, t in enumerate(self.stamps):
-            out.append(_HistoryEntry(ImuSample(t, self.gyro[k], self.accel[k]), self.ekf,
-                                     self.x_before[k], self.P_before[k], t_filter, last_imu,
-                                     self.last_output_s, self.last_update_s, self.phase))
-            t_filter = t_filter + (t - t_filter)  # as BatchEKF.predict advances t_s
-            last_imu = t
-        return out
-
-
 class FusionPipeline:
     """Reorder buffer, alignment (leveling, yaw bank) and filter for live or replayed data.
 
@@ -253,9 +173,9 @@ class FusionPipeline:
         kernels.warm_up()
         for n_obs in (2, 3):
             levels_for(c.alpha0, c.beta, n_obs)
-        self.rejected: Counter[str] = _Tally()
-        self.accepted: Counter[str] = _Tally()
-        self.test_outcomes: Counter[str] = _Tally()
+        self.rejected: Counter[str] = Tally()
+        self.accepted: Counter[str] = Tally()
+        self.test_outcomes: Counter[str] = Tally()
         self._heap: list[tuple[float, int, int, object]] = []
         self._seq = count()
         self._newest_s = -math.inf
@@ -267,8 +187,8 @@ class FusionPipeline:
         self._rts_waiting: list[float] = []
         self._newest_by_kind = [-math.inf, -math.inf]  # IMU, RTS: per-topic arrival order
         self._in_order_since_s = math.nan  # newest stamp at the last out-of-order arrival
-        # tracking without waiting: per processed IMU sample the state before it (_HistoryEntry)
-        self._history: deque[_HistoryEntry] = deque()
+        # tracking without waiting: per processed IMU sample the state before it (HistoryEntry)
+        self._history: deque[HistoryEntry] = deque()
         self._taken: list[RtsObservation] = []  # RTS epochs of the sample being processed
         self._redo: deque[tuple[ImuSample, tuple[Counter[str], ...]]] = deque()
         self._redo_output_s = -math.inf
@@ -388,7 +308,7 @@ class FusionPipeline:
         kernels.predict_run(ekf._x, ekf.P, t_filter, stamps, g, a, ekf.g_l, ekf._q_diag,
                             x_before, P_before)
         hist = self._history
-        run = _HistoryRun(stamps.tolist(), g, a, x_before, P_before, ekf, t_filter,
+        run = HistoryRun(stamps.tolist(), g, a, x_before, P_before, ekf, t_filter,
                           self._last_imu_t, self._last_output_s, self._last_update_s,
                           self.phase)
         hist.append(run)
@@ -533,7 +453,7 @@ class FusionPipeline:
             self._shadow = (self.rejected.copy(), self.accepted.copy(),
                             self.test_outcomes.copy())
             self._shadow_key = key
-        entry = _HistoryEntry(s, ekf, ekf._x.copy(), ekf.P.copy(), ekf.t_s, self._last_imu_t,
+        entry = HistoryEntry(s, ekf, ekf._x.copy(), ekf.P.copy(), ekf.t_s, self._last_imu_t,
                               self._last_output_s, self._last_update_s, self.phase)
         self._taken = []
         out = self._process_imu(s)
@@ -607,7 +527,7 @@ class FusionPipeline:
         if hist:
             tail.append(hist.pop())
         for item in reversed(tail):
-            if isinstance(item, _HistoryRun):
+            if isinstance(item, HistoryRun):
                 hist.extend(item.entries())
             else:
                 hist.append(item)
