@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import bisect
 import gc
+import math
 import os
 import random
 import signal
@@ -141,6 +142,7 @@ def bench_latency(params_file: Path, rts_latency_s: float = RTS_LATENCY_S,
         events = input_events(sim.imu, sim.rts, imu_latency_s=IMU_LATENCY_S,
                               rts_latency_s=rts_latency_s)
         t0 = time.time() + 0.2
+        cpu0_s = _cpu_seconds(fusion.pid)
         t0_ns = round(t0 * 1e9)
         gc.freeze()  # the player's own collections must not fall between a stamp and its send
         for ev in events:
@@ -161,6 +163,8 @@ def bench_latency(params_file: Path, rts_latency_s: float = RTS_LATENCY_S,
                 published[stamp_ns] = time.time()
                 rts_pub.publish(data)
         time.sleep(1.0)
+        # the node's CPU time over the run (400 Hz IMU, 7.5 Hz RTS, 50 Hz outputs), one core
+        cpu_share = (_cpu_seconds(fusion.pid) - cpu0_s) / max(time.time() - t0, 1e-9)
     finally:
         rclpy.try_shutdown(context=context)
         for proc in (receiver, fusion):
@@ -177,7 +181,16 @@ def bench_latency(params_file: Path, rts_latency_s: float = RTS_LATENCY_S,
     return {"latency_ms": {"median": statistics.median(latencies),
                            "p99": _percentile(latencies, 0.99), "n": len(latencies)},
             "rts_published": len(published), "rts_latency_s": rts_latency_s,
-            "odometry_received": len(received)}
+            "odometry_received": len(received), "node_cpu_share_of_one_core": cpu_share}
+
+
+def _cpu_seconds(pid: int) -> float:
+    """User + system CPU seconds of a process so far (Linux /proc; NaN elsewhere)."""
+    try:
+        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    except OSError:
+        return math.nan
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
 def _match(published: dict[int, float], received: list[list[float]]) -> list[float]:

@@ -13,7 +13,7 @@ from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import Imu
 
 from rtsins_fusion import offline
-from rtsins_fusion.bagio.cdr import decode_imu_records
+from rtsins_fusion.bagio.cdr import decode_imu_record, decode_imu_records
 from rtsins_fusion.bagio.from_rclpy import to_rosbags
 from rtsins_fusion.bagio.input_bag import write_simulated_bag
 from rtsins_fusion.bagio.reading import raw_messages
@@ -78,9 +78,23 @@ def test_records_of_another_layout_are_left_to_the_deserializer() -> None:
     good = imu_records(3)
     big_endian = b"\x00\x00" + good[0][2:]
     short = good[1][:-8]
-    decoded = decode_imu_records([good[0], big_endian, short, b"", good[2][:10], good[2]])
+    records = [good[0], big_endian, short, b"", good[2][:10], good[2]]
+    decoded = decode_imu_records(records)
     assert decoded.ok.tolist() == [True, False, False, False, False, True]
     assert decode_imu_records([]).ok.shape == (0,)
+    assert [decode_imu_record(r) is not None for r in records] == decoded.ok.tolist()
+
+
+def test_one_record_decodes_as_the_bulk_decoder() -> None:
+    """The fusion node's raw IMU subscription: the same values as the bulk decoder (and so
+    as rosbags), one record at a time."""
+    records = imu_records(200, seed=4)
+    decoded = decode_imu_records(records)
+    for i, raw in enumerate(records):
+        stamp_ns, gyro, accel = decode_imu_record(raw)
+        assert stamp_ns == decoded.stamp_ns[i]
+        np.testing.assert_array_equal(bits(gyro), bits(decoded.gyro_flu[i]))
+        np.testing.assert_array_equal(bits(accel), bits(decoded.accel_flu[i]))
 
 
 def test_core_inputs_equal_the_per_message_conversion() -> None:

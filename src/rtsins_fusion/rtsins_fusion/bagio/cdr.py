@@ -89,6 +89,24 @@ def decode_imu_records(records: Sequence[bytes | memoryview]) -> ImuRecords:
     return ImuRecords(stamp_ns, gyro, accel, ok)
 
 
+_HEAD = struct.Struct("<iII")  # stamp.sec, stamp.nanosec, frame_id length
+_XYZ = struct.Struct("<3d")
+
+
+def decode_imu_record(data: bytes | memoryview) -> tuple[int, tuple[float, ...],
+                                                         tuple[float, ...]] | None:
+    """One record of :func:`decode_imu_records` (the fusion node's raw subscription):
+    ``(stamp_ns, gyro_flu, accel_flu)``, or None for another layout (deserialize it)."""
+    if len(data) < 16 or data[0] != 0 or data[1] != 1:
+        return None
+    sec, nanosec, str_len = _HEAD.unpack_from(data, 4)
+    body = 4 + ((12 + str_len + 7) & ~7)
+    if str_len < 1 or len(data) != body + 8 * _IMU_DOUBLES:
+        return None
+    return (sec * 1_000_000_000 + nanosec, _XYZ.unpack_from(data, body + _GYRO_OFFSET),
+            _XYZ.unpack_from(data, body + _ACCEL_OFFSET))
+
+
 class CdrWriter:
     """Append-only little-endian CDR serializer (the subset the output messages need)."""
 

@@ -20,6 +20,7 @@ from collections import Counter
 from collections.abc import Callable
 from typing import Any
 
+import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PointStamped, PoseWithCovarianceStamped
 from nav_msgs.msg import Odometry
@@ -27,10 +28,13 @@ from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import Imu
 
 from rtsins_fusion import fusion_parameters
-from rtsins_fusion.core.types import FusionOutput
+from rtsins_fusion.bagio.cdr import decode_imu_record
+from rtsins_fusion.core.frames import FLIP_YZ
+from rtsins_fusion.core.types import FusionOutput, ImuSample
 from rtsins_fusion.fusion_session import EXPECTED_REASONS, OBSERVATION_REASONS, FusionSession
 from rtsins_fusion.graph_topics import (
     DIAGNOSTICS_TOPIC,
@@ -91,7 +95,7 @@ class FusionNode(Node):
                           clock=Clock(clock_type=ClockType.STEADY_TIME))
         # subscriptions last: who sees them (a replay waiting for us) can also see our outputs
         qos_in = QoSProfile(depth=int(s["queue_depth"]), reliability=reliability)
-        self.create_subscription(Imu, s["imu_topic"], self._on_imu, qos_in)
+        self.create_subscription(Imu, s["imu_topic"], self._on_imu, qos_in, raw=True)
         self.create_subscription(RtsObservation, s["rts_topic"], self._on_rts, qos_in)
         self.get_logger().info(
             f"fusion ready for input: model {self.config.model}, reorder buffer "
@@ -107,9 +111,17 @@ class FusionNode(Node):
             self._stale_reported.discard(kind)
             self.get_logger().info(f"{kind} input is back")
 
-    def _on_imu(self, msg: Imu) -> None:
+    def _on_imu(self, data: bytes) -> None:
+        # raw bytes: the standard layout decoded directly (the values rclpy's message would
+        # give, tested), anything else through the deserializer
         self._arrived("imu")
-        self._handle(self.session.add_imu_msg, msg)
+        record = decode_imu_record(data)
+        if record is None:
+            self._handle(self.session.add_imu_msg, deserialize_message(data, Imu))
+            return
+        stamp_ns, gyro, accel = record
+        sample = ImuSample(stamp_ns / 1e9, np.array(gyro) * FLIP_YZ, np.array(accel) * FLIP_YZ)
+        self._handle(self.session.add_imu, sample)
 
     def _on_rts(self, msg: RtsObservation) -> None:
         self._arrived("rts")
