@@ -117,7 +117,13 @@ class FusionNode(Node):
         self._arrived("imu")
         record = decode_imu_record(data)
         if record is None:
-            self._handle(self.session.add_imu_msg, deserialize_message(data, Imu))
+            try:
+                msg = deserialize_message(data, Imu)
+            except Exception as exc:  # bytes no Imu can be made of: counted, never a crash
+                self.callback_errors += 1
+                self.get_logger().error(f"/imu/data message dropped, not an Imu: {exc}")
+                return
+            self._handle(self.session.add_imu_msg, msg)
             return
         stamp_ns, gyro, accel = record
         sample = ImuSample(stamp_ns / 1e9, np.array(gyro) * FLIP_YZ, np.array(accel) * FLIP_YZ)
