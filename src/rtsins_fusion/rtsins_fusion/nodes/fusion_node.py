@@ -53,8 +53,8 @@ OUTPUT_DEPTH = 100
 class FusionNode(Node):
     """ROS adapter around a FusionSession."""
 
-    def __init__(self) -> None:
-        super().__init__(fusion_parameters.NODE_NAME)
+    def __init__(self, **node_kwargs: Any) -> None:
+        super().__init__(fusion_parameters.NODE_NAME, **node_kwargs)  # e.g. context= (tests)
         dynamic = ParameterDescriptor(dynamic_typing=True)
         for name, default in fusion_parameters.all_defaults().items():
             self.declare_parameter(name, default, dynamic)
