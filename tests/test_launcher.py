@@ -9,7 +9,6 @@ import sys
 import time
 from pathlib import Path
 
-import pytest
 import yaml
 
 # A node stand-in: prints its discovery range, then behaves as told by its first argument.
@@ -51,24 +50,14 @@ def profiles_file(tmp_path: Path, nodes: list[tuple[str, str, str]]) -> Path:
     return path
 
 
-_STARTED: list[subprocess.Popen] = []
-
-
-@pytest.fixture(autouse=True)
-def no_leftover_processes():
-    """A failing test must not leave a launcher running (its nodes die with it: PDEATHSIG)."""
-    yield
-    while _STARTED:
-        proc = _STARTED.pop()
-        if proc.poll() is None:
-            proc.kill()
-            proc.communicate(timeout=10)
+#: processes this module starts: tests/conftest.py kills those still running after each test
+STARTED: list[subprocess.Popen] = []
 
 
 def launcher(args: list[str], env: dict[str, str]) -> subprocess.Popen:
     proc = subprocess.Popen([sys.executable, "-m", "rtsins_fusion.launcher", *args],
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env)
-    _STARTED.append(proc)
+    STARTED.append(proc)
     return proc
 
 

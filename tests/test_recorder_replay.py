@@ -39,18 +39,8 @@ def bag(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return path
 
 
-_STARTED: list[subprocess.Popen] = []
-
-
-@pytest.fixture(autouse=True)
-def no_leftover_processes():
-    """A failing test must not leave a paused replay or a recorder running."""
-    yield
-    while _STARTED:
-        proc = _STARTED.pop()
-        if proc.poll() is None:
-            proc.kill()
-            proc.communicate(timeout=10)
+#: processes this module starts: tests/conftest.py kills those still running after each test
+STARTED: list[subprocess.Popen] = []
 
 
 def node(module: str, env: dict[str, str], *params: str) -> subprocess.Popen:
@@ -59,7 +49,7 @@ def node(module: str, env: dict[str, str], *params: str) -> subprocess.Popen:
         args += ["-p", p]
     proc = subprocess.Popen(args, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
                             text=True)
-    _STARTED.append(proc)
+    STARTED.append(proc)
     return proc
 
 

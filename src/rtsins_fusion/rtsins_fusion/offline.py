@@ -249,13 +249,8 @@ def _process_block(
     deserializer, and one that fails it is counted as undecodable. Returns the outputs with
     the counters at the time they became due.
     """
-    is_imu = [conn.id in imu_ids for conn, _, _ in block]
-    records = decode_imu_records([raw for (_, _, raw), imu in zip(block, is_imu, strict=True)
-                                  if imu])
-    t_s = records.stamp_ns / 1e9  # int -> float, then / 1e9: as stamp_to_s
-    gyro = records.gyro_flu * FLIP_YZ  # FLU -> FRD: as flu_to_frd
-    accel = records.accel_flu * FLIP_YZ
-    ok = records.ok.tolist()
+    is_imu, (t_s, gyro, accel, ok_array) = _decode_block(block, imu_ids)
+    ok = ok_array.tolist()
     batches: list[tuple[list[FusionOutput], StatusCounters]] = []
     j = k = 0  # message in the block, IMU record
     while j < len(block):
@@ -271,17 +266,35 @@ def _process_block(
         imu = is_imu[j]
         msg_type, add = ((Imu, session.add_imu_msg) if imu
                          else (RtsObservation, session.add_rts_msg))
-        try:
-            msg = deserialize_message(bytes(block[j][2]), msg_type)
-        except Exception:  # a corrupt record: counted, the rest of the bag goes on
-            result.undecodable += 1
-            msg = None
+        msg = _deserialize(block[j][2], msg_type, result)
         outputs = add(msg) if msg is not None else []
         if outputs:
             batches.append((outputs, session.counters()))
         j += 1
         k += imu
     return batches
+
+
+def _decode_block(
+    block: list[tuple[Any, int, bytes]], imu_ids: set[int]
+) -> tuple[list[bool], tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]]:
+    """Which messages are IMU records, and those decoded in bulk into core inputs: stamps
+    (s), gyro and accel (FRD), and which records had the standard layout."""
+    is_imu = [conn.id in imu_ids for conn, _, _ in block]
+    records = decode_imu_records([raw for (_, _, raw), imu in zip(block, is_imu, strict=True)
+                                  if imu])
+    # int -> float, then / 1e9: as stamp_to_s; FLU -> FRD: as flu_to_frd
+    return is_imu, (records.stamp_ns / 1e9, records.gyro_flu * FLIP_YZ,
+                    records.accel_flu * FLIP_YZ, records.ok)
+
+
+def _deserialize(raw: bytes, msg_type: type, result: OfflineResult) -> Any:
+    """The message of a record, or None for a corrupt one (counted; the bag goes on)."""
+    try:
+        return deserialize_message(bytes(raw), msg_type)
+    except Exception:  # rclpy raises several types for bytes that are no such message
+        result.undecodable += 1
+        return None
 
 
 @dataclass
@@ -316,24 +329,17 @@ def _process_in_stamp_order(
     than what was processed already (beyond ``lag_s``) reaches the session late, as it
     would the live node, and is counted stale there.
     """
-    is_imu = [conn.id in imu_ids for conn, _, _ in block]
-    records = decode_imu_records([raw for (_, _, raw), imu in zip(block, is_imu, strict=True)
-                                  if imu])
-    t_list = [held.t_s, records.stamp_ns / 1e9]
-    gyro_list = [held.gyro, records.gyro_flu * FLIP_YZ]
-    accel_list = [held.accel, records.accel_flu * FLIP_YZ]
-    keep = records.ok.copy()
+    is_imu, (block_t, block_gyro, block_accel, keep) = _decode_block(block, imu_ids)
+    t_list = [held.t_s, block_t]
+    gyro_list = [held.gyro, block_gyro]
+    accel_list = [held.accel, block_accel]
     rts = list(held.rts)
     k = 0
     for (_, _, raw), imu in zip(block, is_imu, strict=True):
         if imu and keep[k]:
             k += 1
             continue
-        try:
-            msg = deserialize_message(bytes(raw), Imu if imu else RtsObservation)
-        except Exception:  # a corrupt record: counted, the rest of the bag goes on
-            result.undecodable += 1
-            msg = None
+        msg = _deserialize(raw, Imu if imu else RtsObservation, result)
         if msg is not None and not imu:
             rts.append((stamp_to_s(msg.header.stamp), msg))
         elif msg is not None:  # an IMU record of another layout

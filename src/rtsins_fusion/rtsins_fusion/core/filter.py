@@ -71,6 +71,23 @@ class ImuNoise:
         )
 
 
+class _Slice:
+    """A 3-vector of the state buffer ``BatchEKF._x[:, start:start + 3]``: reading gives the
+    view, assigning copies the values in."""
+
+    def __init__(self, start: int, doc: str) -> None:
+        self.cols = slice(start, start + 3)
+        self.__doc__ = doc
+
+    def __get__(self, ekf: BatchEKF | None, owner: type) -> np.ndarray:
+        if ekf is None:
+            return self  # type: ignore[return-value]  (the class attribute itself)
+        return ekf._x[:, self.cols]
+
+    def __set__(self, ekf: BatchEKF, value: np.ndarray) -> None:
+        ekf._x[:, self.cols] = value
+
+
 class FilterInputError(ValueError):
     """An input the filter refuses (non-finite values, bad interval): the state is unchanged."""
 
@@ -142,50 +159,11 @@ class BatchEKF:
     def C(self, value: np.ndarray) -> None:  # noqa: N802
         self._x[:, 0:9] = np.broadcast_to(value, (self._x.shape[0], 3, 3)).reshape(-1, 9)
 
-    @property
-    def v(self) -> np.ndarray:
-        """Velocity, l-frame (N, 3)."""
-        return self._x[:, 9:12]
-
-    @v.setter
-    def v(self, value: np.ndarray) -> None:
-        self._x[:, 9:12] = value
-
-    @property
-    def r(self) -> np.ndarray:
-        """IMU position, l-frame (N, 3)."""
-        return self._x[:, 12:15]
-
-    @r.setter
-    def r(self, value: np.ndarray) -> None:
-        self._x[:, 12:15] = value
-
-    @property
-    def omega_b(self) -> np.ndarray:
-        """Bias-corrected rate of the last prediction (GNSS velocity model, F-eq 11)."""
-        return self._x[:, 15:18]
-
-    @omega_b.setter
-    def omega_b(self, value: np.ndarray) -> None:
-        self._x[:, 15:18] = value
-
-    @property
-    def ba(self) -> np.ndarray:
-        """Accelerometer bias estimate (N, 3)."""
-        return self._x[:, 18:21]
-
-    @ba.setter
-    def ba(self, value: np.ndarray) -> None:
-        self._x[:, 18:21] = value
-
-    @property
-    def bg(self) -> np.ndarray:
-        """Gyro bias estimate (N, 3)."""
-        return self._x[:, 21:24]
-
-    @bg.setter
-    def bg(self, value: np.ndarray) -> None:
-        self._x[:, 21:24] = value
+    v = _Slice(9, "Velocity, l-frame (N, 3).")
+    r = _Slice(12, "IMU position, l-frame (N, 3).")
+    omega_b = _Slice(15, "Bias-corrected rate of the last prediction (GNSS velocity, F-eq 11).")
+    ba = _Slice(18, "Accelerometer bias estimate (N, 3).")
+    bg = _Slice(21, "Gyro bias estimate (N, 3).")
 
     @property
     def n(self) -> int:
@@ -281,9 +259,8 @@ class BatchEKF:
             g, a = g.reshape(1, -1), a.reshape(1, -1)
         if g.shape != a.shape or g.shape[1:] != (3,) or g.shape[0] not in (1, n):
             raise FilterInputError(f"IMU sample must be 3-vectors, (3,) or ({n}, 3)")
-        if not (self.P.flags.c_contiguous and self.P.flags.writeable):
-            self.P = np.array(self.P, dtype=float, order="C")
-        if not kernels.predict_members(self._x, self.P, g, a, dt, self.g_l, self._q_diag):
+        if not kernels.predict_members(self._x, self.writable_p(), g, a, dt, self.g_l,
+                                       self._q_diag):
             raise FilterInputError("IMU sample is not finite")
         self.t_s += dt
 
@@ -423,11 +400,16 @@ class BatchEKF:
         self._inject_one(dx)
         return dx
 
+    def writable_p(self) -> np.ndarray:
+        """``P`` as a C-contiguous, writable array (copied into one if it is not): what the
+        in-place paths (the kernel, the N = 1 update) write into."""
+        if not (self.P.flags.c_contiguous and self.P.flags.writeable):
+            self.P = np.array(self.P, dtype=float, order="C")
+        return self.P
+
     def _p_one(self) -> np.ndarray:
         """``P[0]`` as a C-contiguous view the N = 1 paths update in place."""
-        if not self.P.flags.c_contiguous:
-            self.P = np.ascontiguousarray(self.P)
-        return self.P[0]
+        return self.writable_p()[0]
 
     def _inject_one(self, dx: np.ndarray) -> None:
         """:meth:`inject` for N = 1: ``C <- Exp(phi) C``, the rest added in the buffer."""

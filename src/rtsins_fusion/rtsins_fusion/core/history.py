@@ -86,13 +86,19 @@ class HistoryRun:
     def last_t(self) -> float:
         return self.stamps[-1]
 
+    def filter_times(self) -> list[float]:
+        """The filter's time before each sample, then after the last: advanced as
+        :meth:`BatchEKF.predict` does it (``t += stamp - t``), so bit for bit the same."""
+        times = [self.t_s]
+        for t in self.stamps:
+            times.append(times[-1] + (t - times[-1]))
+        return times
+
     def entries(self) -> list[HistoryEntry]:
-        out = []
-        t_filter, last_imu = self.t_s, self.last_imu_t
-        for k, t in enumerate(self.stamps):
-            out.append(HistoryEntry(ImuSample(t, self.gyro[k], self.accel[k]), self.ekf,
-                                     self.x_before[k], self.P_before[k], t_filter, last_imu,
-                                     self.last_output_s, self.last_update_s, self.phase))
-            t_filter = t_filter + (t - t_filter)  # as BatchEKF.predict advances t_s
-            last_imu = t
-        return out
+        """The run as one :class:`HistoryEntry` per sample."""
+        last_imu = [self.last_imu_t, *self.stamps[:-1]]
+        return [HistoryEntry(ImuSample(t, self.gyro[k], self.accel[k]), self.ekf,
+                             self.x_before[k], self.P_before[k], t_filter, last_imu[k],
+                             self.last_output_s, self.last_update_s, self.phase)
+                for k, (t, t_filter) in enumerate(zip(self.stamps, self.filter_times(),
+                                                      strict=False))]

@@ -292,33 +292,22 @@ class FusionPipeline:
         """Predict quiet samples ``start:end`` in one kernel call, with their history."""
         ekf = self._ekf
         m = end - start
-        key = self._counter_changes()
-        if key != self._shadow_key:
-            self._shadow = (self.rejected.copy(), self.accepted.copy(),
-                            self.test_outcomes.copy())
-            self._shadow_key = key
-        if not (ekf.P.flags.c_contiguous and ekf.P.flags.writeable):
-            ekf.P = np.array(ekf.P, dtype=float, order="C")
         x_before = np.empty((m, 1, 24))
         P_before = np.empty((m, 1, N_STATES, N_STATES))
         stamps = t_s[start:end]
         g = np.ascontiguousarray(gyro[start:end], dtype=float)
         a = np.ascontiguousarray(accel[start:end], dtype=float)
         t_filter = ekf.t_s
-        kernels.predict_run(ekf._x, ekf.P, t_filter, stamps, g, a, ekf.g_l, ekf._q_diag,
-                            x_before, P_before)
+        kernels.predict_run(ekf._x, ekf.writable_p(), t_filter, stamps, g, a, ekf.g_l,
+                            ekf._q_diag, x_before, P_before)
         hist = self._history
         run = HistoryRun(stamps.tolist(), g, a, x_before, P_before, ekf, t_filter,
                           self._last_imu_t, self._last_output_s, self._last_update_s,
                           self.phase)
         hist.append(run)
-        for t in run.stamps:
-            t_filter = t_filter + (t - t_filter)  # as BatchEKF.predict advances t_s
         last_imu = run.last_t
-        ekf.t_s = t_filter
-        horizon_s = last_imu - self.config.reorder_buffer_s
-        while len(hist) > 1 and hist[1].first_t < horizon_s:
-            hist.popleft()
+        ekf.t_s = run.filter_times()[-1]
+        self._trim_history(last_imu)
         self._last_imu_t = last_imu
         if not redo:
             self._newest_imu_s = max(self._newest_imu_s, last_imu)
@@ -445,31 +434,36 @@ class FusionPipeline:
     def _counter_changes(self) -> int:
         return self.rejected.changes + self.accepted.changes + self.test_outcomes.changes
 
+    def _snapshot_counters(self) -> tuple[Counter[str], ...]:
+        """What was counted since the last snapshot (() if nothing), and a new snapshot."""
+        key = self._counter_changes()
+        if key == self._shadow_key:
+            return ()
+        counters = (self.rejected, self.accepted, self.test_outcomes)
+        counted = tuple(now - before for now, before in zip(counters, self._shadow,
+                                                            strict=False))
+        self._shadow = tuple(c.copy() for c in counters)
+        self._shadow_key = key
+        return counted
+
+    def _trim_history(self, newest_s: float) -> None:
+        """Keep what a rewind within ``reorder_buffer_s`` of ``newest_s`` can need."""
+        hist, horizon_s = self._history, newest_s - self.config.reorder_buffer_s
+        while len(hist) > 1 and hist[1].first_t < horizon_s:
+            hist.popleft()
+
     def _process_recorded(self, s: ImuSample) -> list[FusionOutput]:
         """Process one IMU sample while tracking, saving the state before it for a rewind."""
         ekf = self._ekf
-        key = self._counter_changes()
-        if key != self._shadow_key:  # counted since the last snapshot (e.g. a bad input)
-            self._shadow = (self.rejected.copy(), self.accepted.copy(),
-                            self.test_outcomes.copy())
-            self._shadow_key = key
+        self._snapshot_counters()  # counted before this sample (e.g. a bad input): not its
         entry = HistoryEntry(s, ekf, ekf._x.copy(), ekf.P.copy(), ekf.t_s, self._last_imu_t,
-                              self._last_output_s, self._last_update_s, self.phase)
+                             self._last_output_s, self._last_update_s, self.phase)
         self._taken = []
         out = self._process_imu(s)
         entry.rts = self._taken
-        key = self._counter_changes()
-        if key != self._shadow_key:  # what processing this sample counted, to undo on rewind
-            entry.counted = tuple(now - before for now, before in zip(
-                (self.rejected, self.accepted, self.test_outcomes), self._shadow, strict=True))
-            self._shadow = (self.rejected.copy(), self.accepted.copy(),
-                            self.test_outcomes.copy())
-            self._shadow_key = key
-        hist = self._history
-        hist.append(entry)
-        horizon_s = s.t_s - self.config.reorder_buffer_s
-        while len(hist) > 1 and hist[1].first_t < horizon_s:
-            hist.popleft()
+        entry.counted = self._snapshot_counters()  # to undo if the sample is redone
+        self._history.append(entry)
+        self._trim_history(s.t_s)
         return out
 
     def _rewind(self, t_s: float, kind: int, item: object) -> list[FusionOutput] | None:

@@ -67,10 +67,15 @@ def imu_from_msg(msg: Any) -> ImuSample:
     Values are passed on as they are (NaN included): the pipeline counts and drops bad ones.
     """
     w, a = msg.angular_velocity, msg.linear_acceleration
+    return imu_sample(stamp_to_ns(msg.header.stamp), (w.x, w.y, w.z), (a.x, a.y, a.z))
+
+
+def imu_sample(stamp_ns: int, gyro_flu: Any, accel_flu: Any) -> ImuSample:
+    """Stamp (ns) and FLU rate and specific force of one IMU message -> core sample (FRD)."""
     return ImuSample(
-        t_s=stamp_to_s(msg.header.stamp),
-        gyro_rad_s=flu_to_frd(np.array([w.x, w.y, w.z], dtype=float)),
-        accel_m_s2=flu_to_frd(np.array([a.x, a.y, a.z], dtype=float)),
+        t_s=stamp_ns / 1e9,
+        gyro_rad_s=flu_to_frd(np.array(gyro_flu, dtype=float)),
+        accel_m_s2=flu_to_frd(np.array(accel_flu, dtype=float)),
     )
 
 

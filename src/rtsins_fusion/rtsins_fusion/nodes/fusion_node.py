@@ -20,7 +20,6 @@ from collections import Counter
 from collections.abc import Callable
 from typing import Any
 
-import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PointStamped, PoseWithCovarianceStamped
 from nav_msgs.msg import Odometry
@@ -33,8 +32,7 @@ from sensor_msgs.msg import Imu
 
 from rtsins_fusion import fusion_parameters
 from rtsins_fusion.bagio.cdr import decode_imu_record
-from rtsins_fusion.core.frames import FLIP_YZ
-from rtsins_fusion.core.types import FusionOutput, ImuSample
+from rtsins_fusion.core.types import FusionOutput
 from rtsins_fusion.fusion_session import EXPECTED_REASONS, OBSERVATION_REASONS, FusionSession
 from rtsins_fusion.graph_topics import (
     DIAGNOSTICS_TOPIC,
@@ -43,6 +41,7 @@ from rtsins_fusion.graph_topics import (
     TIP_COVARIANCE_TOPIC,
     TIP_TOPIC,
 )
+from rtsins_fusion.nodes.conversions import imu_sample
 from rtsins_fusion.nodes.node_runner import run_node
 from rtsins_fusion.nodes.output_messages import iter_output_records
 from rtsins_msgs.msg import FilterStatus, RtsObservation
@@ -125,9 +124,7 @@ class FusionNode(Node):
                 return
             self._handle(self.session.add_imu_msg, msg)
             return
-        stamp_ns, gyro, accel = record
-        sample = ImuSample(stamp_ns / 1e9, np.array(gyro) * FLIP_YZ, np.array(accel) * FLIP_YZ)
-        self._handle(self.session.add_imu, sample)
+        self._handle(self.session.add_imu, imu_sample(*record))
 
     def _on_rts(self, msg: RtsObservation) -> None:
         self._arrived("rts")
