@@ -10,6 +10,7 @@ report. Free of rclpy.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections import Counter
 from typing import Any
@@ -93,18 +94,28 @@ class FusionSession:
 
     def add_imu_run(
         self, t_s: Any, gyro: Any, accel: Any, start: int = 0
-    ) -> tuple[list[FusionOutput], int]:
+    ) -> tuple[list[tuple[list[FusionOutput], StatusCounters]], int]:
         """:meth:`add_imu` of consecutive samples in bulk (offline processing).
 
-        Processes from ``start`` up to and including the next sample that gives outputs
-        (:meth:`FusionPipeline.add_imu_run`); returns them and the index to go on from, so
-        every output comes with the counters of its own sample, as one call per sample.
+        Processes from ``start`` on (:meth:`FusionPipeline.add_imu_run`: a run of quiet
+        samples and the next one); returns the outputs, each group with the counters at its
+        own sample as one call per sample would give them, and the index to go on from.
         """
-        outputs, end = self.pipeline.add_imu_run(t_s, gyro, accel, start)
+        outputs, end, made_at = self.pipeline.add_imu_run(t_s, gyro, accel, start)
         if end > start:
             self.received["imu"] += end - start
             self.last_stamp_s["imu"] = float(t_s[end - 1])
-        return (self._watch(outputs) if outputs else outputs), end
+        if not outputs:
+            return [], end
+        outputs = self._watch(outputs)
+        counters = self.counters()
+        # the run's outputs come first, one per quiet sample: the samples after theirs were
+        # not received yet when they became due
+        batches = [([out], dataclasses.replace(counters,
+                                               imu_samples=counters.imu_samples - (end - 1 - k)))
+                   for out, k in zip(outputs, made_at, strict=False)]
+        rest = outputs[len(made_at):]
+        return batches + ([(rest, counters)] if rest else []), end
 
     def add_rts_msg(self, msg: Any) -> list[FusionOutput]:
         """Convert and queue one ``rtsins_msgs/RtsObservation``; return the due outputs."""

@@ -376,9 +376,8 @@ def _feed_imu(session: FusionSession, t_s: np.ndarray, gyro: np.ndarray, accel: 
     """Consecutive IMU samples through :meth:`FusionSession.add_imu_run`."""
     i = 0
     while i < len(t_s):
-        outputs, i = session.add_imu_run(t_s, gyro, accel, i)
-        if outputs:
-            batches.append((outputs, session.counters()))
+        counted, i = session.add_imu_run(t_s, gyro, accel, i)
+        batches += counted
 
 
 def _write_outputs(

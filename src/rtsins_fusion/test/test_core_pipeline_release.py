@@ -216,7 +216,7 @@ def feed_runs(pl: FusionPipeline, items: list) -> list[FusionOutput]:
         a = np.array([s.accel_m_s2 for s in run])
         i = 0
         while i < len(run):
-            outputs, i = pl.add_imu_run(t, g, a, i)
+            outputs, i, _ = pl.add_imu_run(t, g, a, i)
             out += outputs
         k = j
     return out + pl.flush()

@@ -67,13 +67,14 @@ class HistoryRun:
     :class:`HistoryEntry` objects would hold, made only when a rewind reaches them."""
 
     __slots__ = ("P_before", "accel", "ekf", "gyro", "last_imu_t", "last_output_s",
-                 "last_update_s", "phase", "stamps", "t_s", "x_before")
+                 "last_update_s", "outputs_at", "phase", "stamps", "t_s", "x_before")
 
     def __init__(self, stamps: list[float], gyro: np.ndarray, accel: np.ndarray,
                  x_before: np.ndarray, P_before: np.ndarray, ekf: BatchEKF, t_s: float,
                  last_imu_t: float | None, last_output_s: float, last_update_s: float,
-                 phase: str) -> None:
+                 phase: str, outputs_at: list[int] = ()) -> None:
         self.stamps, self.gyro, self.accel = stamps, gyro, accel
+        self.outputs_at = list(outputs_at)  # samples of the run that made an output
         self.x_before, self.P_before, self.ekf, self.t_s = x_before, P_before, ekf, t_s
         self.last_imu_t, self.last_output_s = last_imu_t, last_output_s
         self.last_update_s, self.phase = last_update_s, phase
@@ -97,8 +98,12 @@ class HistoryRun:
     def entries(self) -> list[HistoryEntry]:
         """The run as one :class:`HistoryEntry` per sample."""
         last_imu = [self.last_imu_t, *self.stamps[:-1]]
+        last_output = [self.last_output_s]  # before each sample: the latest output's stamp
+        made = set(self.outputs_at)
+        for k, t in enumerate(self.stamps[:-1]):
+            last_output.append(t if k in made else last_output[-1])
         return [HistoryEntry(ImuSample(t, self.gyro[k], self.accel[k]), self.ekf,
                              self.x_before[k], self.P_before[k], t_filter, last_imu[k],
-                             self.last_output_s, self.last_update_s, self.phase)
+                             last_output[k], self.last_update_s, self.phase)
                 for k, (t, t_filter) in enumerate(zip(self.stamps, self.filter_times(),
                                                       strict=False))]

@@ -51,6 +51,8 @@ from rtsins_fusion.core.tip import pole_axis, tilt_angle_one, tip_point_one
 from rtsins_fusion.core.types import FusionOutput, ImuSample, RtsObservation, UpdateReport
 
 _NAN3 = np.full(3, math.nan)
+# longest kernel run of add_imu_run: 1 s at 400 Hz (runs end at each RTS epoch anyway)
+MAX_RUN_SAMPLES = 400
 
 
 def rts_measurement(
@@ -225,15 +227,17 @@ class FusionPipeline:
 
     def add_imu_run(
         self, t_s: np.ndarray, gyro: np.ndarray, accel: np.ndarray, start: int = 0
-    ) -> tuple[list[FusionOutput], int]:
+    ) -> tuple[list[FusionOutput], int, list[int]]:
         """Consecutive IMU samples (offline processing) from index ``start``, in bulk.
 
         Does what :meth:`add_imu` of each sample does, up to and including the first sample
-        that is not quiet (one that gives an output, changes the phase, is refused or
-        rewinds): the quiet samples before it (tracking, in order, nothing buffered, no
-        output due) go through the compiled kernel in one call, that one through
-        :meth:`add_imu`. Returns its outputs and the index after it, so the caller sees
-        every output at the sample that made it, as with one call per sample.
+        that is not quiet (one that changes the phase, is refused or rewinds): the quiet
+        samples before it (tracking, in order, nothing buffered) go through the compiled
+        kernel in one call, their outputs made afterwards from the states the kernel saved
+        after each sample, that one through :meth:`add_imu`. Returns the outputs in order,
+        the index after the last sample processed, and the samples of the first outputs (those
+        of the quiet run, one each), so the caller can give every output the counters of its
+        own sample (a quiet sample counts nothing), as with one call per sample.
 
         Parameters
         ----------
@@ -244,52 +248,63 @@ class FusionPipeline:
         start : int
             First sample to process.
         """
-        end, due = self._quiet_end(t_s, gyro, accel, start) if kernels.ENABLED else (start, 0)
-        if end > start:
-            self._run_quiet(t_s, gyro, accel, start, end)
-        if due:  # the run's last sample makes an output (or the phase coasting): as _process_imu
-            return self._maybe_output(self._last_imu_t), end
+        end, due, at = (self._quiet_end(t_s, gyro, accel, start) if kernels.ENABLED
+                        else (start, 0, []))
+        out = self._run_quiet(t_s, gyro, accel, start, end, at) if end > start else []
+        if due:  # the run's last sample changes the phase (coasting): as _process_imu
+            return out + self._maybe_output(self._last_imu_t), end, at
         if end == len(t_s):
-            return [], end
-        return self.add_imu(ImuSample(float(t_s[end]), gyro[end], accel[end])), end + 1
+            return out, end, at
+        sample = ImuSample(float(t_s[end]), gyro[end], accel[end])
+        return out + self.add_imu(sample), end + 1, at
 
     def _quiet_end(self, t_s: np.ndarray, gyro: np.ndarray, accel: np.ndarray,
-                   start: int, redo: bool = False) -> tuple[int, int]:
-        """End of the run of samples from ``start`` that change nothing but the state, and 1
-        when its last sample is one that only makes an output due (else 0). ``redo``: samples
-        of the history again after a rewind (arrived and checked before)."""
+                   start: int, redo: bool = False) -> tuple[int, int, list[int]]:
+        """The run of samples from ``start`` that change nothing but the state and make
+        outputs: its end, 1 when its last sample is one that changes the phase (else 0), and
+        the samples that make an output due. ``redo``: samples of the history again after a
+        rewind (arrived and checked before; their outputs were given, so a run stops at each
+        to let :meth:`_maybe_output` move the output grid on, as it does while coasting)."""
         c = self.config
         if not self._tracking_one():
-            return start, 0
+            return start, 0, []
         if not redo and (self._heap or self._redo or self._pending_rts
                          or self._newest_s - self._in_order_since_s < c.reorder_buffer_s):
-            return start, 0
+            return start, 0, []
         next_rts_s = min((o.t_s for o in self._pending_rts), default=math.inf)
         if self._run_arrays[0] is not t_s:  # once per block of samples, not per run
             ok = np.isfinite(t_s) & np.isfinite(gyro).all(axis=1) & np.isfinite(accel).all(axis=1)
             self._run_arrays = (t_s, t_s.tolist(), ok.tolist())
         _, stamps_all, finite_all = self._run_arrays
-        stop = min(len(t_s), start + 64)  # a run ends at the next output anyway (50 Hz: 8)
+        stop = min(len(t_s), start + MAX_RUN_SAMPLES)
         stamps, finite = stamps_all[start:stop], finite_all[start:stop]
         last, newest = self._last_imu_t, -math.inf if redo else self._newest_s
         gap_s, period_s = c.max_imu_gap_s, 1.0 / c.output_rate_hz if c.output_rate_hz > 0 else 0
         coast_s = c.coast_after_s if self.phase == "tracking" else math.inf
         last_update_s, last_output_s = self._last_update_s, self._last_output_s
-        end = start
+        end, outputs_at = start, []
+        # while coasting, each output may end the session's wait for the RTS (a restart)
+        through = not redo and self.phase == "tracking"
         # the conditions of add_imu, _push, _process_imu and _maybe_output, in their words
         for t, ok in zip(stamps, finite, strict=True):
             if not (ok and t >= newest and t > last and t - last <= gap_s and t < next_rts_s):
-                return end, 0
+                return end, 0, outputs_at
             end += 1
-            if (t - last_update_s > coast_s
-                    or not (c.output_rate_hz > 0.0 and t - last_output_s < period_s - 1e-9)):
-                return end, 1  # predicted like the others; then _maybe_output
+            if t - last_update_s > coast_s:
+                return end, 1, outputs_at  # predicted like the others; then _maybe_output
+            if not (c.output_rate_hz > 0.0 and t - last_output_s < period_s - 1e-9):
+                if not through:
+                    return end, 1, outputs_at
+                outputs_at.append(end - 1)
+                last_output_s = t
             last = newest = t
-        return end, 0
+        return end, 0, outputs_at
 
     def _run_quiet(self, t_s: np.ndarray, gyro: np.ndarray, accel: np.ndarray, start: int,
-                   end: int, redo: bool = False) -> None:
-        """Predict quiet samples ``start:end`` in one kernel call, with their history."""
+                   end: int, outputs_at: list[int] = (), redo: bool = False
+                   ) -> list[FusionOutput]:
+        """Predict quiet samples ``start:end`` in one kernel call, with their history, and
+        make the outputs of the samples ``outputs_at`` from the states after them."""
         ekf = self._ekf
         m = end - start
         x_before = np.empty((m, 1, 24))
@@ -301,9 +316,10 @@ class FusionPipeline:
         kernels.predict_run(ekf._x, ekf.writable_p(), t_filter, stamps, g, a, ekf.g_l,
                             ekf._q_diag, x_before, P_before)
         hist = self._history
+        at = [k - start for k in outputs_at]
         run = HistoryRun(stamps.tolist(), g, a, x_before, P_before, ekf, t_filter,
                           self._last_imu_t, self._last_output_s, self._last_update_s,
-                          self.phase)
+                          self.phase, at)
         hist.append(run)
         last_imu = run.last_t
         ekf.t_s = run.filter_times()[-1]
@@ -312,6 +328,15 @@ class FusionPipeline:
         if not redo:
             self._newest_imu_s = max(self._newest_imu_s, last_imu)
             self._newest_by_kind[0] = self._newest_s = self._released_s = last_imu
+        out = []
+        for k in at:  # the state after sample k is the one saved before k + 1
+            x, P = (x_before[k + 1, 0], P_before[k + 1, 0]) if k + 1 < m else (ekf._x[0],
+                                                                               ekf.P[0])
+            t_out = run.stamps[k]
+            out.append(self._output_of(t_out, x[0:9].reshape(3, 3), x[12:15], x[9:12], P,
+                                       None))
+            self._last_output_s = t_out
+        return out
 
     def add_rts(self, ob: RtsObservation) -> list[FusionOutput]:
         """Queue an RTS observation; returns the outputs that became due."""
@@ -564,7 +589,7 @@ class FusionPipeline:
         accel = np.array([s.accel_m_s2 for s in samples], dtype=float)
         k = 0
         while k < len(samples):
-            end, due = self._quiet_end(t_s, gyro, accel, k, redo=True)
+            end, due, _ = self._quiet_end(t_s, gyro, accel, k, redo=True)
             if end > k:
                 self._run_quiet(t_s, gyro, accel, k, end, redo=True)
                 if due:
@@ -744,14 +769,19 @@ class FusionPipeline:
         if self._bank_logw is not None:
             i = int(np.argmax(self._bank_logw))
         # one member's state (the best hypothesis while aligning), single-filter helpers
-        C, r, P = ekf.C[i], ekf.r[i], ekf.P[i]
+        return self._output_of(t_s, ekf.C[i], ekf.r[i], ekf.v[i], ekf.P[i], report)
+
+    def _output_of(self, t_s: float, C: np.ndarray, r: np.ndarray, v: np.ndarray,
+                   P: np.ndarray, report: UpdateReport | None) -> FusionOutput:
+        """The output of one filter state: attitude C (3, 3), position r and velocity v
+        (3,), covariance P (15, 15); the tip by F-eq C16."""
         tip, tip_cov = tip_point_one(C, r, P, self._tip_b)
         return FusionOutput(
             t_s=t_s,
             phase=self.phase,
             ready=self.phase in ("tracking", "coasting"),
             position_m=r.copy(),
-            velocity_m_s=ekf.v[i].copy(),
+            velocity_m_s=v.copy(),
             quaternion_wxyz=matrix_to_quaternion(C),
             covariance=P.copy(),
             tip_m=tip,
