@@ -29,9 +29,12 @@ from rtsins_fusion.core.tip import level
 class StaticDetector:
     """Sliding window over IMU samples: is the pole at rest, and what does leveling give.
 
-    The samples live in two preallocated (capacity, 3) buffers; the window is the contiguous
-    slice ``[start, end)``, so the statistics read it in place (the same chronological
-    (n, 3) array a conversion of the samples would give) instead of converting every sample.
+    The samples live in one preallocated (capacity, 6) buffer (gyro, accel); the window is
+    the contiguous slice ``[start, end)``. The per-axis sums and sums of squares of the
+    window (of the samples less the first one, for conditioning) are kept up to date as
+    samples come and go, so the test and the leveling cost the same at any window length;
+    they are summed afresh from the buffer whenever it is compacted, so rounding cannot
+    build up.
     """
 
     def __init__(self, window_s: float, accel_tol_m_s2: float, gyro_tol_rad_s: float) -> None:
@@ -39,55 +42,68 @@ class StaticDetector:
         self.accel_tol = accel_tol_m_s2
         self.gyro_tol = gyro_tol_rad_s
         self._t: deque[float] = deque()
-        self._g = np.empty((1024, 3))
-        self._a = np.empty((1024, 3))
+        self._buf = np.empty((1024, 6))
         self._start = 0
         self._end = 0
+        self._ref: np.ndarray | None = None
+        self._sum = np.zeros(6)
+        self._sum_sq = np.zeros(6)
+        self._tol_sq = np.array([gyro_tol_rad_s] * 3 + [accel_tol_m_s2] * 3) ** 2
 
     def add(self, t_s: float, gyro: np.ndarray, accel: np.ndarray) -> None:
         """Append a sample and drop those older than the window."""
-        if self._end == self._g.shape[0]:
+        if self._end == self._buf.shape[0]:
             self._make_room()
         self._t.append(t_s)
-        self._g[self._end] = gyro
-        self._a[self._end] = accel
+        row = self._buf[self._end]
+        row[:3] = gyro
+        row[3:] = accel
+        if self._ref is None:
+            self._ref = row.copy()
+        d = row - self._ref
+        self._sum += d
+        self._sum_sq += d * d
         self._end += 1
         while self._t and self._t[0] < t_s - self.window_s:
             self._t.popleft()
+            d = self._buf[self._start] - self._ref
+            self._sum -= d
+            self._sum_sq -= d * d
             self._start += 1
 
     def _make_room(self) -> None:
-        """Move the window to the front of the buffers; double them if it fills them."""
+        """Move the window to the front of the buffer (doubled if the window fills half)."""
         n = self._end - self._start
-        cap = self._g.shape[0] * (2 if n > self._g.shape[0] // 2 else 1)
-        for name in ("_g", "_a"):
-            buf = np.empty((cap, 3))
-            buf[:n] = getattr(self, name)[self._start : self._end]
-            setattr(self, name, buf)
-        self._start, self._end = 0, n
+        cap = self._buf.shape[0] * (2 if n > self._buf.shape[0] // 2 else 1)
+        buf = np.empty((cap, 6))
+        buf[:n] = self._buf[self._start : self._end]
+        self._buf, self._start, self._end = buf, 0, n
+        d = buf[:n] - self._ref
+        self._sum, self._sum_sq = d.sum(axis=0), (d * d).sum(axis=0)
 
     def _window(self) -> tuple[np.ndarray, np.ndarray]:
         """Gyro and accel samples of the window, (n, 3) each, oldest first (views)."""
-        return self._g[self._start : self._end], self._a[self._start : self._end]
+        w = self._buf[self._start : self._end]
+        return w[:, :3], w[:, 3:]
 
     def full(self) -> bool:
         """The window spans (almost) its length."""
         return len(self._t) > 2 and self._t[-1] - self._t[0] >= 0.95 * self.window_s
 
     def static(self) -> bool:
-        """Per-axis standard deviations of accel and gyro below their tolerances."""
-        if len(self._t) < 3:
+        """Per-axis standard deviations (population) of accel and gyro below their
+        tolerances."""
+        n = len(self._t)
+        if n < 3:
             return False
-        g, a = self._window()
-        return bool(
-            np.all(a.std(axis=0) < self.accel_tol) and np.all(g.std(axis=0) < self.gyro_tol)
-        )
+        mean = self._sum / n
+        return bool(np.all(self._sum_sq / n - mean * mean < self._tol_sq))
 
     def leveling(self) -> tuple[float, float, np.ndarray]:
         """Roll, pitch (rad) and gyro bias (rad/s) from the window means."""
-        g, a = self._window()
-        roll, pitch = level(np.mean(a, axis=0))
-        return roll, pitch, np.mean(g, axis=0)
+        mean = self._ref + self._sum / len(self._t)
+        roll, pitch = level(mean[3:])
+        return roll, pitch, mean[:3]
 
 
 def imu_noise(config: FusionConfig) -> ImuNoise:
