@@ -90,3 +90,28 @@ def test_kernel_works_on_a_covariance_that_is_not_its_own_buffer(monkeypatch):
     _run(other, [sample], False, monkeypatch)
     assert ekf.P.flags.c_contiguous
     np.testing.assert_allclose(ekf.P, other.P, rtol=1e-10, atol=1e-18)
+
+
+@pytest.mark.parametrize("yaw_deg", [0.0, 100.0, 179.0, -90.0])
+@pytest.mark.parametrize("roll_deg", [0.0, 30.0, 175.0])
+def test_compiled_output_values_equal_the_numpy_ones(yaw_deg, roll_deg):
+    """Tip and its covariance (F-eq C16), quaternion (every branch of Shepperd's method:
+    trace, x, y and z largest) and tilt of the compiled output against the numpy functions."""
+    from rtsins_fusion.core.frames import euler_to_matrix, matrix_to_quaternion
+    from rtsins_fusion.core.output_values import output_values
+    from rtsins_fusion.core.tip import pole_axis, tilt_angle_one, tip_point_one
+
+    rng = np.random.default_rng(int(yaw_deg + 1000 * roll_deg) % 2**32)
+    C = euler_to_matrix(np.radians([roll_deg]), np.radians([12.0]), np.radians([yaw_deg]))[0]
+    r = rng.normal(size=3) * 10.0
+    A = rng.normal(size=(15, 15)) * 1e-2
+    P = A @ A.T
+    tip_b, lever_b = np.array([0.01, -0.02, 1.8]), np.array([0.0, 0.0, -0.2])
+    axis_b = pole_axis(lever_b, tip_b)
+    tip, tip_cov, q, tilt = output_values(C, r, P, tip_b, axis_b)
+    tip_np, tip_cov_np = tip_point_one(C, r, P, tip_b)
+    np.testing.assert_allclose(tip, tip_np, rtol=0, atol=1e-14)
+    np.testing.assert_allclose(tip_cov, tip_cov_np, rtol=1e-13, atol=1e-18)
+    assert np.array_equal(tip_cov, tip_cov.T)
+    np.testing.assert_array_equal(q, matrix_to_quaternion(C))  # the same operations
+    assert tilt == pytest.approx(tilt_angle_one(C, axis_b), abs=1e-15)

@@ -44,10 +44,11 @@ from rtsins_fusion.core import observations as obs
 from rtsins_fusion.core.alignment import StaticDetector, bank_state, log_likelihood, yaw_bank
 from rtsins_fusion.core.config import FusionConfig
 from rtsins_fusion.core.filter import N_STATES, BatchEKF, FilterInputError
-from rtsins_fusion.core.frames import matrix_to_quaternion
 from rtsins_fusion.core.history import HistoryEntry, HistoryRun, Tally
+from rtsins_fusion.core.output_values import output_values
+from rtsins_fusion.core.output_values import warm_up as warm_up_outputs
 from rtsins_fusion.core.testing import EpochResult, bias_test, levels_for, tested_update
-from rtsins_fusion.core.tip import pole_axis, tilt_angle_one, tip_point_one
+from rtsins_fusion.core.tip import pole_axis
 from rtsins_fusion.core.types import FusionOutput, ImuSample, RtsObservation, UpdateReport
 
 _NAN3 = np.full(3, math.nan)
@@ -173,6 +174,7 @@ class FusionPipeline:
         # first calls that cost ms (the kernel's load, the test levels' root finding): here,
         # not in the live callback of the first RTS epoch
         kernels.warm_up()
+        warm_up_outputs()
         for n_obs in (2, 3):
             levels_for(c.alpha0, c.beta, n_obs)
         self.rejected: Counter[str] = Tally()
@@ -775,18 +777,18 @@ class FusionPipeline:
                    P: np.ndarray, report: UpdateReport | None) -> FusionOutput:
         """The output of one filter state: attitude C (3, 3), position r and velocity v
         (3,), covariance P (15, 15); the tip by F-eq C16."""
-        tip, tip_cov = tip_point_one(C, r, P, self._tip_b)
+        tip, tip_cov, quaternion, tilt = output_values(C, r, P, self._tip_b, self._pole_axis_b)
         return FusionOutput(
             t_s=t_s,
             phase=self.phase,
             ready=self.phase in ("tracking", "coasting"),
             position_m=r.copy(),
             velocity_m_s=v.copy(),
-            quaternion_wxyz=matrix_to_quaternion(C),
+            quaternion_wxyz=quaternion,
             covariance=P.copy(),
             tip_m=tip,
             tip_covariance_m2=tip_cov,
-            tilt_rad=tilt_angle_one(C, self._pole_axis_b),
+            tilt_rad=tilt,
             update=report,
             yaw_sd_rad=math.sqrt(P[2, 2]),
         )
