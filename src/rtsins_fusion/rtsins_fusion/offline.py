@@ -26,7 +26,7 @@ import time
 from dataclasses import dataclass, field
 from itertools import islice
 from pathlib import Path
-from typing import Any
+from typing import Any, TextIO
 
 import numpy as np
 from rclpy.serialization import deserialize_message
@@ -93,13 +93,26 @@ class OfflineResult:
         return self.bag_duration_s / self.wall_s if self.wall_s > 0 else math.inf
 
 
+# rts_enu; stamps to the microsecond (a double's resolution at Unix time), coordinates to
+# the micrometre, standard deviations to 9 significant digits, the quaternion to 1e-10, the
+# tilt to the nanoradian: far below what is measured, and one C call per row instead of repr
+# per float
+CSV_FORMAT = ",".join(["%.6f", "%s", "%d"] + ["%.6f"] * 3 + ["%.9g"] * 3 + ["%.6f"] * 3
+                      + ["%.10f"] * 4 + ["%.9f", "%.9g", "%d", "%d", "%d"]) + "\r\n"
+
+
+def csv_text(outputs: list[FusionOutput]) -> str:
+    """The CSV lines of a block of outputs (:data:`CSV_COLUMNS`, :data:`CSV_FORMAT`)."""
+    return "".join([CSV_FORMAT % tuple(row) for row in csv_rows(outputs)])
+
+
 def csv_row(out: FusionOutput) -> list[str]:
-    """One CSV row of an output, in rts_enu (z up); floats at full precision."""
-    return [str(v) for v in csv_rows([out])[0]]
+    """The fields of one output's CSV line, as strings."""
+    return csv_text([out]).rstrip("\r\n").split(",")
 
 
 def csv_rows(outputs: list[FusionOutput]) -> list[list[Any]]:
-    """The CSV rows of a block of outputs (Python floats: ``csv`` writes them with repr)."""
+    """The values of the CSV rows of a block of outputs (Python floats and ints)."""
     tip = np.stack([np.asarray(o.tip_m, dtype=float) for o in outputs]) * FLIP_YZ
     tip_cov = np.stack([np.asarray(o.tip_covariance_m2, dtype=float) for o in outputs])
     sd = np.sqrt(np.abs(np.diagonal(tip_cov, axis1=1, axis2=2)))
@@ -200,8 +213,7 @@ def process_bag(
             (out_dir / "fusion.csv").open("w", newline="") as fh:
         out_conns = {t: writer.add_connection(t, TOPIC_TYPES[t], typestore=store)
                      for t in OUTPUT_TOPICS}
-        table = csv.writer(fh)
-        table.writerow(CSV_COLUMNS)
+        csv.writer(fh).writerow(CSV_COLUMNS)
         bar = tqdm(total=total, unit="msg", disable=not progress, file=sys.stderr,
                    desc=f"fusion {bag.name}")
         messages = reader.messages(connections=conns)
@@ -216,14 +228,14 @@ def process_bag(
             else:
                 batches, held = _process_in_stamp_order(block, imu_ids, session, result, held,
                                                         config.reorder_buffer_s)
-            _write_outputs(batches, settings, config.model, writer, out_conns, table, result)
+            _write_outputs(batches, settings, config.model, writer, out_conns, fh, result)
             bar.update(len(block))
         if held is not None:  # the rest, in order: nothing can come before it any more
             batches, _ = _process_in_stamp_order([], imu_ids, session, result, held, -math.inf)
-            _write_outputs(batches, settings, config.model, writer, out_conns, table, result)
+            _write_outputs(batches, settings, config.model, writer, out_conns, fh, result)
         flushed = session.flush()
         _write_outputs([(flushed, session.counters())], settings, config.model, writer,
-                       out_conns, table, result)
+                       out_conns, fh, result)
         bar.close()
     reader.close()
     result.wall_s = time.perf_counter() - started
@@ -386,10 +398,10 @@ def _write_outputs(
     model: str,
     writer: Writer,
     out_conns: dict[str, Any],
-    table: Any,
+    table: TextIO,
     result: OfflineResult,
 ) -> None:
-    """Write the outputs to the bag (serialized directly) and their CSV rows (one call)."""
+    """Write the outputs to the bag (serialized directly) and their CSV lines to ``table``."""
     outputs = [out for outs, _ in batches for out in outs]
     if not outputs:
         return
@@ -403,7 +415,7 @@ def _write_outputs(
     if result.ready_at_s is None:
         result.ready_at_s = next((out.t_s for out in outputs if out.ready), None)
     result.outputs += len(outputs)
-    table.writerows(csv_rows(outputs))
+    table.write(csv_text(outputs))
 
 def load_params(path: str | None) -> dict[str, Any]:
     """Read the fusion node's parameter file (default: the package's config/fusion.yaml)."""
