@@ -23,6 +23,8 @@ import gc
 import math
 import sys
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from itertools import islice
 from pathlib import Path
@@ -205,11 +207,9 @@ def process_bag(
     total = sum(c.msgcount for c in conns)
     result.bag_duration_s = reader.duration * 1e-9 if reader.message_count else 0.0
     imu_ids = {c.id for c in conns if c.topic == settings["imu_topic"]}
-    # what is loaded now (numpy, numba, rclpy: ~10^5 objects) lives to the end: out of the
-    # collector's way, or each full collection scans it again (it doubled the time)
-    gc.freeze()
     started = time.perf_counter()
-    with Writer(out_bag, version=9, storage_plugin=StoragePlugin.MCAP) as writer, \
+    with _rare_collections(), \
+            Writer(out_bag, version=9, storage_plugin=StoragePlugin.MCAP) as writer, \
             (out_dir / "fusion.csv").open("w", newline="") as fh:
         out_conns = {t: writer.add_connection(t, TOPIC_TYPES[t], typestore=store)
                      for t in OUTPUT_TOPICS}
@@ -244,6 +244,25 @@ def process_bag(
     if result.undecodable:
         result.rejected["undecodable"] = result.undecodable
     return result
+
+
+@contextmanager
+def _rare_collections() -> Iterator[None]:
+    """The cycle collector out of the way while a bag is processed.
+
+    What is loaded (numpy, numba, rclpy: ~10^5 objects) lives to the end: frozen, or each
+    full collection scans it again (it doubled the time). The loop allocates ~10^6 small
+    objects and makes almost no cycles, so a young collection every 700 allocations (the
+    default) is pure cost (about 10 % of the time); every 50,000 still collects what cycles
+    there are. The thresholds are restored afterwards.
+    """
+    thresholds = gc.get_threshold()
+    gc.freeze()
+    gc.set_threshold(50_000, 20, 20)
+    try:
+        yield
+    finally:
+        gc.set_threshold(*thresholds)
 
 
 def _process_block(
