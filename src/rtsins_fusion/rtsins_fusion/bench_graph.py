@@ -41,6 +41,7 @@ LIVE_DURATION_S = 30.0  # the paper's scenario: alignment, then two eights track
 MATCH_TOLERANCE_NS = 2_000  # stamps pass through float seconds inside the core
 IMU_LATENCY_S = 0.002  # publish time after the stamp, as input_bag.input_events
 RTS_LATENCY_S = 0.03
+RT_PRIORITY = 50  # SMARTPOLE_RT_PRIORITY of graph.realtime_latency_ms
 
 
 def _params_file(directory: Path) -> tuple[Path, dict]:
@@ -72,7 +73,7 @@ def _percentile(values: list[float], q: float) -> float:
 
 
 def bench_latency(params_file: Path, rts_latency_s: float = RTS_LATENCY_S,
-                  node: str = "fusion") -> dict:
+                  node: str = "fusion", rt_priority: int = 0) -> dict:
     """RTS published -> /fusion/odometry of that epoch received, ms, between three processes.
 
     This process plays the inputs; the fusion node and a receiver (``receive``, a node that
@@ -90,6 +91,10 @@ def bench_latency(params_file: Path, rts_latency_s: float = RTS_LATENCY_S,
         ``"fusion"``, or ``"echo"`` for the floor of the same graph: a node that takes the
         same inputs and sends each RTS observation's bytes straight on as its
         ``/fusion/odometry`` (same header stamp), i.e. DDS and rclpy without the fusion.
+    rt_priority : int
+        0: normal scheduling. N > 0: all three processes under ``SCHED_FIFO`` (the node and
+        the receiver by ``SMARTPOLE_RT_PRIORITY``, the player at N - 1), as the pole would run
+        them; raises if the machine does not permit it.
     """
     import dataclasses
     import json
@@ -109,7 +114,11 @@ def bench_latency(params_file: Path, rts_latency_s: float = RTS_LATENCY_S,
     store = smartpole_typestore()
 
     domain = random.randint(120, 230)
-    env = dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+    env = dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
+               SMARTPOLE_RT_PRIORITY=str(rt_priority))
+    policy = os.sched_getscheduler(0), os.sched_getparam(0)
+    if rt_priority:  # this process (the player) too, before rclpy starts its threads
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(max(1, rt_priority - 1)))
     received_file = params_file.with_name(f"received_{domain}.json")
     command = (["-m", "rtsins_fusion.nodes.fusion_node", "--ros-args", "--params-file",
                 str(params_file)] if node == "fusion" else ["-m", "rtsins_fusion.bench_graph",
@@ -167,6 +176,7 @@ def bench_latency(params_file: Path, rts_latency_s: float = RTS_LATENCY_S,
         cpu_share = (_cpu_seconds(fusion.pid) - cpu0_s) / max(time.time() - t0, 1e-9)
     finally:
         rclpy.try_shutdown(context=context)
+        os.sched_setscheduler(0, *policy)
         for proc in (receiver, fusion):
             proc.send_signal(signal.SIGINT)
         for proc in (receiver, fusion):
@@ -214,8 +224,10 @@ def echo() -> int:
     from sensor_msgs.msg import Imu
 
     from rtsins_fusion.nodes.node_runner import make_executor
+    from rtsins_fusion.nodes.realtime import apply_priority_from_env
     from rtsins_msgs.msg import RtsObservation
 
+    apply_priority_from_env()
     rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
     node = rclpy.create_node("bench_graph_echo")
     qos = QoSProfile(depth=2000, reliability=ReliabilityPolicy.RELIABLE)
@@ -244,7 +256,9 @@ def receive(out_file: Path) -> int:
     from rclpy.signals import SignalHandlerOptions
 
     from rtsins_fusion.nodes.node_runner import make_executor
+    from rtsins_fusion.nodes.realtime import apply_priority_from_env
 
+    apply_priority_from_env()
     rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
     node = rclpy.create_node("bench_graph_receiver")
     got: list[list[float]] = []
@@ -280,8 +294,14 @@ def run() -> dict:
         # the same graph with a node that only passes the RTS bytes on: what DDS, rclpy
         # and this machine cost by themselves, measured in the same run
         floor = bench_latency(params_file, node="echo")
+        # as the pole would run it: the three processes under SCHED_FIFO, if permitted here
+        try:
+            realtime = bench_latency(params_file, rt_priority=RT_PRIORITY)["latency_ms"]
+        except PermissionError as exc:
+            realtime = {"skipped": f"SCHED_FIFO not permitted: {exc}"}
     graph["reorder_buffer_s"] = params["reorder_buffer_s"]
     graph["floor_latency_ms"] = floor["latency_ms"]
+    graph["realtime_latency_ms"] = dict(realtime, priority=RT_PRIORITY)
     return {"offline": offline, "graph": graph}
 
 

@@ -15,6 +15,8 @@ from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedE
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 
+from rtsins_fusion.nodes.realtime import apply_priority_from_env
+
 
 def message_class(type_name: str) -> Any:
     """Return the rclpy message class for ``pkg/msg/Name`` (no rosidl_runtime_py here).
@@ -77,6 +79,7 @@ def run_node(
     # Our own handlers instead of rclpy's: rclpy shuts the context down from its own thread,
     # racing the executor (RuntimeError from the events executor, crashes on publish); here a
     # signal only sets a flag, and the main thread stops in order with the context still valid.
+    apply_priority_from_env()  # before rclpy: its threads inherit the policy
     rclpy.init(args=sys.argv if args is None else args,
                signal_handler_options=SignalHandlerOptions.NO)
     stop = threading.Event()
