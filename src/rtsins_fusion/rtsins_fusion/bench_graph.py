@@ -36,7 +36,7 @@ from rtsins_fusion.bagio.input_bag import write_simulated_bag
 from rtsins_fusion.fusion_parameters import read_parameters_file, write_parameters_file
 from rtsins_fusion.graph_profile import resolve_file
 
-OFFLINE_RUNS = 5
+OFFLINE_RUNS = 9
 LIVE_DURATION_S = 30.0  # the paper's scenario: alignment, then two eights tracked
 MATCH_TOLERANCE_NS = 2_000  # stamps pass through float seconds inside the core
 IMU_LATENCY_S = 0.002  # publish time after the stamp, as input_bag.input_events
