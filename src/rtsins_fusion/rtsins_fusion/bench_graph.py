@@ -1,7 +1,7 @@
 """Benchmark of offline processing and of the live graph (``make bench``).
 
 - ``offline.realtime_factor``: bag duration over wall time of ``smartpole-offline``'s core loop
-  on the simulated 30 s scenario (median of runs).
+  on the simulated 30 s scenario (median of 9 runs, in three groups between the live runs).
 - ``graph.latency_ms``: an RTS observation published (host time at publish) to the
   ``/fusion/odometry`` of its epoch received, between processes over DDS: this process plays
   the simulated IMU and RTS in real time with live stamps, the fusion node runs as its own
@@ -13,6 +13,9 @@
   sample: ``bench_latency(params_file, rts_latency_s=0.0)`` publishes the RTS at its stamp
   and adds that wait (up to one IMU period). The pipeline's early release of an RTS epoch
   applies; with the buffer alone it would include ``reorder_buffer_s``.
+- ``graph.floor_latency_ms``: the same with an echo node instead of the fusion (DDS, rclpy
+  and the machine alone); ``graph.realtime_latency_ms``: the fusion graph with all three
+  processes under ``SCHED_FIFO`` (``SMARTPOLE_RT_PRIORITY``), as the pole would run it.
 """
 
 from __future__ import annotations
@@ -52,17 +55,24 @@ def _params_file(directory: Path) -> tuple[Path, dict]:
     return write_parameters_file(directory / "fusion_bench.yaml", params), params
 
 
-def bench_offline(directory: Path, params: dict) -> dict:
-    """Median real-time factor of offline processing of the 30 s scenario."""
+def bench_offline(directory: Path, params: dict, runs: int = OFFLINE_RUNS,
+                  bag: Path | None = None) -> dict:
+    """Median real-time factor of offline processing of the 30 s scenario (``runs`` runs;
+    the bag is written first unless given)."""
     from rtsins_fusion.offline import process_bag
 
-    bag = directory / "scenario"
-    write_simulated_bag(bag)
+    if bag is None:
+        bag = directory / "scenario"
+        write_simulated_bag(bag)
     factors = []
-    for run in range(OFFLINE_RUNS):
-        result = process_bag(bag, directory / f"offline_{run}", params, progress=False)
-        factors.append(result.realtime_factor)
-    return {"realtime_factor": statistics.median(factors), "runs": OFFLINE_RUNS,
+    for _ in range(runs):
+        out = Path(tempfile.mkdtemp(prefix="offline_", dir=directory))
+        factors.append(process_bag(bag, out, params, progress=False).realtime_factor)
+    return _offline_figures(factors)
+
+
+def _offline_figures(factors: list[float]) -> dict:
+    return {"realtime_factor": statistics.median(factors), "runs": len(factors),
             "realtime_factor_best": max(factors), "bag_duration_s": 30.0, "per_run": factors}
 
 
@@ -289,16 +299,24 @@ def run() -> dict:
     with tempfile.TemporaryDirectory(prefix="bench_graph_") as tmp:
         directory = Path(tmp)
         params_file, params = _params_file(directory)
-        offline = bench_offline(directory, params)
+        bag = directory / "scenario"
+        write_simulated_bag(bag)
+        # the offline runs in groups between the live runs: the shared machine has slow
+        # spells of seconds to minutes, which should not take all runs of the median
+        group = OFFLINE_RUNS // 3
+        factors = bench_offline(directory, params, group, bag)["per_run"]
         graph = bench_latency(params_file)
+        factors += bench_offline(directory, params, group, bag)["per_run"]
         # the same graph with a node that only passes the RTS bytes on: what DDS, rclpy
         # and this machine cost by themselves, measured in the same run
         floor = bench_latency(params_file, node="echo")
+        factors += bench_offline(directory, params, OFFLINE_RUNS - 2 * group, bag)["per_run"]
         # as the pole would run it: the three processes under SCHED_FIFO, if permitted here
         try:
             realtime = bench_latency(params_file, rt_priority=RT_PRIORITY)["latency_ms"]
         except PermissionError as exc:
             realtime = {"skipped": f"SCHED_FIFO not permitted: {exc}"}
+        offline = _offline_figures(factors)
     graph["reorder_buffer_s"] = params["reorder_buffer_s"]
     graph["floor_latency_ms"] = floor["latency_ms"]
     graph["realtime_latency_ms"] = dict(realtime, priority=RT_PRIORITY)
