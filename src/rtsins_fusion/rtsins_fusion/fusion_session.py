@@ -10,7 +10,6 @@ report. Free of rclpy.
 
 from __future__ import annotations
 
-import dataclasses
 import math
 from collections import Counter
 from typing import Any
@@ -111,8 +110,9 @@ class FusionSession:
         counters = self.counters()
         # the run's outputs come first, one per quiet sample: the samples after theirs were
         # not received yet when they became due
-        batches = [([out], dataclasses.replace(counters,
-                                               imu_samples=counters.imu_samples - (end - 1 - k)))
+        c = counters
+        batches = [([out], StatusCounters(c.imu_samples - (end - 1 - k), c.updates,
+                                          c.rejected_observations, c.rejected_inputs))
                    for out, k in zip(outputs, made_at, strict=False)]
         rest = outputs[len(made_at):]
         return batches + ([(rest, counters)] if rest else []), end
