@@ -18,7 +18,7 @@ x-node: &node
   restart: unless-stopped
   stop_signal: SIGINT         # rclpy shuts down cleanly (the measurement log is always closed)
   stop_grace_period: 10s
-  environment:
+  environment: &environment
     ROS_DOMAIN_ID: ${ROS_DOMAIN_ID:-0}
     RMW_IMPLEMENTATION: rmw_fastrtps_cpp
     ROS_AUTOMATIC_DISCOVERY_RANGE: SUBNET
@@ -43,6 +43,14 @@ services:
   fusion:
     <<: *node
     profiles: [pole, all]
+    # SCHED_FIFO for the node and its DDS threads (nodes/realtime.py): a burst of other work
+    # on the Pi must not hold an epoch's pose back; 0 turns it off
+    environment:
+      <<: *environment
+      SMARTPOLE_RT_PRIORITY: ${FUSION_RT_PRIORITY:-50}
+    cap_add: [SYS_NICE]
+    ulimits:
+      rtprio: 99
     command: [ros2, run, rtsins_fusion, fusion_node, --ros-args,
               --params-file, /opt/smartpole/share/rtsins_fusion/config/fusion.yaml]
 

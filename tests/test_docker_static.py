@@ -103,6 +103,13 @@ def test_compose_devices_networking_and_volumes() -> None:
     assert any("/dev/ttyUSB1" in d for d in services["imu_driver"]["devices"])
     assert any("/dev/gpiochip" in d for d in services["button"]["devices"])
     assert "devices" not in services["fusion"]
+    # real-time scheduling for the fusion node only, with what it needs for it, no more
+    fusion = services["fusion"]
+    assert fusion["environment"]["SMARTPOLE_RT_PRIORITY"] == "${FUSION_RT_PRIORITY:-50}"
+    assert fusion["environment"]["SMARTPOLE_PROFILE"] == "field"  # the shared ones kept
+    assert fusion["cap_add"] == ["SYS_NICE"] and fusion["ulimits"]["rtprio"] == 99
+    assert all("SMARTPOLE_RT_PRIORITY" not in s["environment"] for n, s in services.items()
+               if n != "fusion")
     measurement = services["measurement"]
     target = measurement["volumes"][0].rsplit(":", 1)[-1]
     assert f"log_directory:={target}" in measurement["command"]
