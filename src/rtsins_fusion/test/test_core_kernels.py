@@ -115,3 +115,67 @@ def test_compiled_output_values_equal_the_numpy_ones(yaw_deg, roll_deg):
     assert np.array_equal(tip_cov, tip_cov.T)
     np.testing.assert_array_equal(q, matrix_to_quaternion(C))  # the same operations
     assert tilt == pytest.approx(tilt_angle_one(C, axis_b), abs=1e-15)
+
+
+def _epoch(n_obs: int, outlier: float, seed: int = 3):
+    """A filter and one epoch: innovations, a position-like H, R; ``outlier`` added to d[0]."""
+    ekf, rng = _batch(1, seed)
+    H = rng.normal(size=(n_obs, 15)) * 0.1
+    H[:, 6:6 + n_obs] += np.eye(n_obs)
+    R = np.diag(rng.uniform(1e-6, 4e-6, n_obs))
+    d = rng.normal(size=n_obs) * 2e-3
+    d[0] += outlier
+    return ekf, d, H, R
+
+
+@pytest.mark.parametrize("n_obs", [2, 3])
+@pytest.mark.parametrize("case", ["accepted", "one_removed", "epoch_rejected", "not_tested"])
+def test_compiled_tested_update_equals_numpy(n_obs, case, monkeypatch):
+    """Tests (F-eq 18-19), decision and Joseph update (F-eq A3) of one filter, compiled
+    against the numpy path: the same decision, statistics and state to rounding."""
+    import dataclasses
+
+    from rtsins_fusion.core import testing as tst
+
+    levels = tst.levels_for(0.001, 0.8, n_obs)
+    outlier = {"accepted": 0.0, "one_removed": 0.5, "epoch_rejected": 0.0,
+               "not_tested": 0.5}[case]
+    if case == "epoch_rejected":  # the LOM rejects, no w-test identifies an observation
+        levels = dataclasses.replace(levels, lom_threshold=1e-9, w_threshold=1e9)
+    results, filters = [], []
+    for compiled in (True, False):
+        monkeypatch.setattr(kernels, "ENABLED", compiled)
+        ekf, d, H, R = _epoch(n_obs, outlier)
+        results.append(tst._tested_update_one(ekf, d, H, R, levels, case != "not_tested"))
+        filters.append(ekf)
+    a, b = results
+    expected_removed = case == "one_removed"
+    assert bool(a.removed[0, 0]) == bool(b.removed[0, 0]) == expected_removed
+    assert bool(a.epoch_rejected[0]) == bool(b.epoch_rejected[0]) == (case == "epoch_rejected")
+    assert bool(a.lom_rejected[0]) == bool(b.lom_rejected[0]) == (case != "accepted")
+    for name in ("d", "sigma_d", "w", "lom", "mdb", "D_inv"):
+        np.testing.assert_allclose(getattr(a, name), getattr(b, name), rtol=1e-11,
+                                   atol=1e-15, err_msg=name)
+    np.testing.assert_allclose(filters[0].P, filters[1].P, rtol=1e-10, atol=1e-18)
+    np.testing.assert_allclose(filters[0]._x, filters[1]._x, rtol=1e-12, atol=1e-15)
+    if case == "epoch_rejected":  # nothing of the epoch reached the state
+        ekf, *_ = _epoch(n_obs, outlier)
+        np.testing.assert_array_equal(filters[0].P, ekf.P)
+
+
+@pytest.mark.parametrize("bad", ["nan_innovation", "singular"])
+def test_compiled_tested_update_refuses_and_keeps_the_state(bad):
+    from rtsins_fusion.core import testing as tst
+    from rtsins_fusion.core.filter import FilterInputError
+
+    levels = tst.levels_for(0.001, 0.8, 3)
+    ekf, d, H, R = _epoch(3, 0.0)
+    if bad == "nan_innovation":
+        d[1], error = math.nan, FilterInputError
+    else:  # no information and no noise: D = 0
+        H[:], R[:], error = 0.0, 0.0, np.linalg.LinAlgError
+    x0, P0 = ekf._x.copy(), ekf.P.copy()
+    with pytest.raises(error):
+        tst._tested_update_one(ekf, d, H, R, levels, True)
+    np.testing.assert_array_equal(ekf._x, x0)
+    np.testing.assert_array_equal(ekf.P, P0)

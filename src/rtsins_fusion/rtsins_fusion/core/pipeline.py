@@ -39,7 +39,7 @@ from itertools import count
 
 import numpy as np
 
-from rtsins_fusion.core import kernels
+from rtsins_fusion.core import kernels, update_kernel
 from rtsins_fusion.core import observations as obs
 from rtsins_fusion.core.alignment import StaticDetector, bank_state, log_likelihood, yaw_bank
 from rtsins_fusion.core.config import FusionConfig
@@ -175,6 +175,7 @@ class FusionPipeline:
         # not in the live callback of the first RTS epoch
         kernels.warm_up()
         warm_up_outputs()
+        update_kernel.warm_up()
         for n_obs in (2, 3):
             levels_for(c.alpha0, c.beta, n_obs)
         self.rejected: Counter[str] = Tally()

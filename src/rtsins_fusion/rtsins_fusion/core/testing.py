@@ -17,7 +17,8 @@ from functools import lru_cache
 import numpy as np
 from scipy import optimize, stats
 
-from rtsins_fusion.core.filter import BatchEKF
+from rtsins_fusion.core import kernels, update_kernel
+from rtsins_fusion.core.filter import N_STATES, BatchEKF, FilterInputError
 
 
 @lru_cache(maxsize=64)
@@ -184,6 +185,36 @@ def tested_update(
     )
 
 
+def _tested_update_compiled(
+    ekf: BatchEKF, d: np.ndarray, H: np.ndarray, R: np.ndarray, levels: TestLevels,
+    enabled: bool,
+) -> EpochResult:
+    """:func:`_tested_update_one` through :func:`~rtsins_fusion.core.update_kernel.
+    tested_correct` (the same tests, decisions and Joseph update, compiled)."""
+    n_obs = d.shape[0]
+    D, D_inv, w, dx = (np.empty((n_obs, n_obs)), np.empty((n_obs, n_obs)), np.empty(n_obs),
+                       np.empty(N_STATES))
+    status, lom, lom_rej, worst, epoch_rej = update_kernel.tested_correct(
+        ekf._p_one(), np.ascontiguousarray(d, dtype=float),
+        np.ascontiguousarray(H, dtype=float), np.ascontiguousarray(R, dtype=float),
+        levels.w_threshold, levels.lom_threshold, enabled, D, D_inv, w, dx)
+    if status == update_kernel.SINGULAR:
+        raise np.linalg.LinAlgError("singular innovation covariance")
+    if status == update_kernel.NOT_FINITE:
+        raise FilterInputError("measurement update with non-finite values")
+    ekf._inject_one(dx)
+    remove = np.zeros(n_obs, dtype=bool)
+    if worst >= 0:
+        remove[worst] = True
+    dinv_diag = D_inv.diagonal()
+    return EpochResult(
+        d=d[None], sigma_d=np.sqrt(D.diagonal())[None], w=w[None], lom=np.array([lom]),
+        lom_rejected=np.array([lom_rej]), removed=remove[None],
+        epoch_rejected=np.array([epoch_rej]),
+        mdb=np.sqrt(levels.lambda0 / dinv_diag)[None], levels=levels, D_inv=D_inv[None],
+    )
+
+
 def inverse_small(D: np.ndarray) -> np.ndarray:
     """Inverse of an innovation VCM (m, m): closed form (adjugate) for m <= 3, else LAPACK.
 
@@ -243,6 +274,8 @@ def _tested_update_one(
     pipeline); the result carries the run axis of length 1 like the batched one.
     """
     n_obs = d.shape[0]
+    if kernels.ENABLED and n_obs <= 3:
+        return _tested_update_compiled(ekf, d, H, R, levels, enabled)
     P = ekf._p_one()
     PHt = P @ H.T
     D = H @ PHt + R
