@@ -17,6 +17,7 @@ from typing import Any
 from rtsins_fusion.core.config import FusionConfig
 from rtsins_fusion.core.pipeline import FusionPipeline
 from rtsins_fusion.core.types import FusionOutput, ImuSample, RtsObservation
+from rtsins_fusion.nodes import pose_kernel
 from rtsins_fusion.nodes.conversions import (
     InputRejectedError,
     StatusCounters,
@@ -60,6 +61,7 @@ class FusionSession:
         self.max_rejected_epochs = int(max_rejected_epochs)
         self._rejected_run = 0
         self.pipeline = FusionPipeline(config)
+        pose_kernel.warm_up()  # the first output's conversion, not at a live epoch
         self.received: Counter[str] = Counter()
         self.boundary_rejected: Counter[str] = Counter()
         self.last_stamp_s: dict[str, float] = {}

@@ -25,9 +25,10 @@ import numpy as np
 from rtsins_fusion.core.filter import ATT, POS, VEL
 from rtsins_fusion.core.frames import FLIP_YZ, flu_to_frd, l_to_enu, quaternion_to_matrix, skew
 from rtsins_fusion.core.types import FusionOutput, ImuSample, RtsObservation
+from rtsins_fusion.nodes import pose_kernel
 
 #: The filter output has no angular rate: twist.angular is zero with this variance (unknown).
-UNKNOWN_VARIANCE = 1.0e6
+UNKNOWN_VARIANCE = pose_kernel.UNKNOWN_VARIANCE
 LOCK_IN = 1  # rtsins_msgs/RtsObservation.LOCK_IN
 
 
@@ -234,10 +235,19 @@ def _stacked(outs: list[FusionOutput], name: str) -> np.ndarray:
 
 
 def pose_values(outs: list[FusionOutput]) -> PoseValues:
-    """The message values of outputs that have a pose, computed for all of them at once."""
+    """The message values of outputs that have a pose, computed for all of them at once.
+
+    One output (the fusion node's case) goes through the compiled form of the same
+    operations (:mod:`rtsins_fusion.nodes.pose_kernel`, the same bytes).
+    """
     P, q, r, tip, vel, tip_cov = (_stacked(outs, name) for name in (
         "covariance", "quaternion_wxyz", "position_m", "tip_m", "velocity_m_s",
         "tip_covariance_m2"))
+    if len(outs) == 1 and pose_kernel.pose_arrays_one is not None:
+        position, quaternion, pose_cov, v, twist_cov, tip_enu = pose_kernel.pose_arrays_one(
+            P[0], q[0], r[0], tip[0], vel[0])
+        return PoseValues(position, quaternion, pose_cov, v, twist_cov, tip_enu,
+                          (P, tip, r, tip_cov))
     v, twist_cov = twists_flu(q, vel, P)
     return PoseValues(
         position=r * FLIP_YZ,
