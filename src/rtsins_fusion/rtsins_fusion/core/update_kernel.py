@@ -54,22 +54,27 @@ def _inverse(D: np.ndarray, out: np.ndarray) -> bool:
     return False  # more than three observations: the numpy path
 
 
+def _matmul(A: np.ndarray, B: np.ndarray, out: np.ndarray, transpose_b: bool) -> None:
+    """``out = A B`` (or ``A B^T``), summed in index order."""
+    rows, inner = A.shape
+    cols = B.shape[0] if transpose_b else B.shape[1]
+    for i in range(rows):
+        for j in range(cols):
+            acc = 0.0
+            for k in range(inner):
+                acc += A[i, k] * (B[j, k] if transpose_b else B[k, j])
+            out[i, j] = acc
+
+
 def _innovation(P: np.ndarray, H: np.ndarray, R: np.ndarray, PHt: np.ndarray,
                 D: np.ndarray) -> None:
     """``PHt = P H^T`` (n, m) and the symmetrised ``D = H P H^T + R`` (m, m)."""
-    n, m = P.shape[0], H.shape[0]
-    for i in range(n):
-        for j in range(m):
-            acc = 0.0
-            for k in range(n):
-                acc += P[i, k] * H[j, k]
-            PHt[i, j] = acc
+    m = H.shape[0]
+    _matmul(P, H, PHt, True)
+    _matmul(H, PHt, D, False)
     for i in range(m):
         for j in range(m):
-            acc = 0.0
-            for k in range(n):
-                acc += H[i, k] * PHt[k, j]
-            D[i, j] = acc + R[i, j]
+            D[i, j] += R[i, j]
     for i in range(m):
         for j in range(i + 1, m):
             s = 0.5 * (D[i, j] + D[j, i])
@@ -77,8 +82,9 @@ def _innovation(P: np.ndarray, H: np.ndarray, R: np.ndarray, PHt: np.ndarray,
             D[j, i] = s
 
 
-if kernels.ENABLED:  # the kernel calls the compiled forms of both
+if kernels.ENABLED:  # the kernel calls the compiled forms of these
     _inverse = kernels.njit(cache=True)(_inverse)
+    _matmul = kernels.njit(cache=True)(_matmul)
     _innovation = kernels.njit(cache=True)(_innovation)
 
 
@@ -145,51 +151,27 @@ def _tested_correct(
         gain_inv = D_use_inv
     else:
         gain_inv = D_inv
-    for i in range(n):
-        for j in range(m):
-            acc = 0.0
-            for k in range(m):
-                acc += PHt[i, k] * gain_inv[k, j]
-            K[i, j] = acc
+    _matmul(PHt, gain_inv, K, False)
     for i in range(n):
         acc = 0.0
         for j in range(m):
             acc += K[i, j] * d_use[j]
         dx[i] = acc
     # Joseph form (I - K H) P (I - K H)^T + K R K^T, symmetrised (F-eq A3)
-    IKH = np.empty((n, n))
-    for i in range(n):
-        for k in range(n):
-            acc = 0.0
-            for j in range(m):
-                acc += K[i, j] * H_use[j, k]
-            IKH[i, k] = (1.0 if i == k else 0.0) - acc
-    T = np.empty((n, n))
-    for i in range(n):
-        for k in range(n):
-            acc = 0.0
-            for j in range(n):
-                acc += IKH[i, j] * P[j, k]
-            T[i, k] = acc
+    IKH, T, P_new, KRKt = (np.empty((n, n)), np.empty((n, n)), np.empty((n, n)),
+                           np.empty((n, n)))
     KR = np.empty((n, m))
-    for i in range(n):
-        for j in range(m):
-            acc = 0.0
-            for k in range(m):
-                acc += K[i, k] * R_use[k, j]
-            KR[i, j] = acc
-    P_new = np.empty((n, n))
+    _matmul(K, H_use, IKH, False)
     for i in range(n):
         for k in range(n):
-            acc = 0.0
-            for j in range(n):
-                acc += T[i, j] * IKH[k, j]
-            for j in range(m):
-                acc += KR[i, j] * K[k, j]
-            P_new[i, k] = acc
+            IKH[i, k] = (1.0 if i == k else 0.0) - IKH[i, k]
+    _matmul(IKH, P, T, False)
+    _matmul(T, IKH, P_new, True)
+    _matmul(K, R_use, KR, False)
+    _matmul(KR, K, KRKt, True)
     for i in range(n):
         for k in range(n):
-            P[i, k] = 0.5 * (P_new[i, k] + P_new[k, i])
+            P[i, k] = 0.5 * ((P_new[i, k] + KRKt[i, k]) + (P_new[k, i] + KRKt[k, i]))
     return OK, lom, lom_rej, worst, epoch_rej
 
 
