@@ -113,6 +113,8 @@ def test_point_is_on_disk_when_announced_and_survives_kill_9(
     try:
         wait_node_up(fresh, 1, tmp_path)
         assert fresh.wait_for(lambda: fresh.button_pub.get_subscription_count() > 0)
+        assert fresh.wait_for(lambda: fresh.diagnostic(DIAG)[0] == "ready"), node_output(
+            tmp_path)
         fresh.press(ButtonEvent.SHORT_PRESS)
         assert fresh.wait_for(lambda: len(fresh.points) == 1), node_output(tmp_path)
         # announced: kill -9 at once, no chance to flush anything more
@@ -143,6 +145,10 @@ def test_point_is_on_disk_when_announced_and_survives_kill_9(
     node = start_measurement(log_dir, tmp_path)
     try:
         wait_node_up(fresh, 2, tmp_path)
+        # up is not yet ready: its /fusion/status subscription may still be matching (a
+        # call before the first status is refused as "not ready", rightly)
+        assert fresh.wait_for(lambda: fresh.diagnostic(DIAG)[0] == "ready"), node_output(
+            tmp_path)
         response = fresh.call(
             MeasurePoint, "/measurement/measure_point", MeasurePoint.Request(label="P2 kerb")
         )
