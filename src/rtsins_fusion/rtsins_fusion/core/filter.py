@@ -400,6 +400,13 @@ class BatchEKF:
         self._inject_one(dx)
         return dx
 
+    @staticmethod
+    def nominal_of(x_row: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Attitude C (3, 3), position r and velocity v (3,) of one row of the state buffer
+        (``_x[n]`` or a saved copy of it), as views."""
+        return (x_row[0:9].reshape(3, 3), x_row[BatchEKF.r.cols],  # type: ignore[attr-defined]
+                x_row[BatchEKF.v.cols])  # type: ignore[attr-defined]
+
     def writable_p(self) -> np.ndarray:
         """``P`` as a C-contiguous, writable array (copied into one if it is not): what the
         in-place paths (the kernel, the N = 1 update) write into."""

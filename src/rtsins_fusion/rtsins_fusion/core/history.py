@@ -10,6 +10,7 @@ so the counts a redone sample made can be taken back exactly.
 from __future__ import annotations
 
 from collections import Counter
+from collections.abc import Sequence
 
 import numpy as np
 
@@ -72,7 +73,7 @@ class HistoryRun:
     def __init__(self, stamps: list[float], gyro: np.ndarray, accel: np.ndarray,
                  x_before: np.ndarray, P_before: np.ndarray, ekf: BatchEKF, t_s: float,
                  last_imu_t: float | None, last_output_s: float, last_update_s: float,
-                 phase: str, outputs_at: list[int] = ()) -> None:
+                 phase: str, outputs_at: Sequence[int] = ()) -> None:
         self.stamps, self.gyro, self.accel = stamps, gyro, accel
         self.outputs_at = list(outputs_at)  # samples of the run that made an output
         self.x_before, self.P_before, self.ekf, self.t_s = x_before, P_before, ekf, t_s

@@ -35,6 +35,7 @@ import bisect
 import heapq
 import math
 from collections import Counter, deque
+from collections.abc import Sequence
 from itertools import count
 
 import numpy as np
@@ -254,7 +255,7 @@ class FusionPipeline:
         end, due, at = (self._quiet_end(t_s, gyro, accel, start) if kernels.ENABLED
                         else (start, 0, []))
         out = self._run_quiet(t_s, gyro, accel, start, end, at) if end > start else []
-        if due:  # the run's last sample changes the phase (coasting): as _process_imu
+        if due:  # the run's last sample is for _maybe_output, as in _process_imu
             return out + self._maybe_output(self._last_imu_t), end, at
         if end == len(t_s):
             return out, end, at
@@ -264,10 +265,11 @@ class FusionPipeline:
     def _quiet_end(self, t_s: np.ndarray, gyro: np.ndarray, accel: np.ndarray,
                    start: int, redo: bool = False) -> tuple[int, int, list[int]]:
         """The run of samples from ``start`` that change nothing but the state and make
-        outputs: its end, 1 when its last sample is one that changes the phase (else 0), and
-        the samples that make an output due. ``redo``: samples of the history again after a
-        rewind (arrived and checked before; their outputs were given, so a run stops at each
-        to let :meth:`_maybe_output` move the output grid on, as it does while coasting)."""
+        outputs: its end, 1 when its last sample is for :meth:`_maybe_output` (the phase turns
+        to coasting, or an output is due while coasting or redoing; else 0), and the samples
+        whose outputs the run makes. ``redo``: samples of the history again after a rewind
+        (arrived and checked before; their outputs were given, so a run stops at each to let
+        :meth:`_maybe_output` move the output grid on)."""
         c = self.config
         if not self._tracking_one():
             return start, 0, []
@@ -304,7 +306,7 @@ class FusionPipeline:
         return end, 0, outputs_at
 
     def _run_quiet(self, t_s: np.ndarray, gyro: np.ndarray, accel: np.ndarray, start: int,
-                   end: int, outputs_at: list[int] = (), redo: bool = False
+                   end: int, outputs_at: Sequence[int] = (), redo: bool = False
                    ) -> list[FusionOutput]:
         """Predict quiet samples ``start:end`` in one kernel call, with their history, and
         make the outputs of the samples ``outputs_at`` from the states after them."""
@@ -336,8 +338,7 @@ class FusionPipeline:
             x, P = (x_before[k + 1, 0], P_before[k + 1, 0]) if k + 1 < m else (ekf._x[0],
                                                                                ekf.P[0])
             t_out = run.stamps[k]
-            out.append(self._output_of(t_out, x[0:9].reshape(3, 3), x[12:15], x[9:12], P,
-                                       None))
+            out.append(self._output_of(t_out, *BatchEKF.nominal_of(x), P, None))
             self._last_output_s = t_out
         return out
 
