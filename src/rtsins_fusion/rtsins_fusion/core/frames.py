@@ -9,6 +9,7 @@ y to the right, z down along gravity. Euler angles are the paper's roll, pitch, 
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 
 import numpy as np
 
@@ -134,12 +135,18 @@ def matrix_to_euler(C: np.ndarray) -> np.ndarray:
     return np.stack([roll, pitch, yaw], axis=-1)
 
 
-def _shepperd(m: list[float]) -> tuple[float, float, float, float]:
-    """Quaternion (w, x, y, z), w >= 0, of a row-major 3x3 rotation in plain floats."""
+def _shepperd(m: Sequence[float]) -> tuple[float, float, float, float]:
+    """Quaternion (w, x, y, z), w >= 0, of a row-major 3x3 rotation in plain floats (also
+    compiled by :mod:`rtsins_fusion.core.output_values`, given a 9-tuple)."""
     m00, m01, m02, m10, m11, m12, m20, m21, m22 = m
     tr = m00 + m11 + m22
-    cands = (tr, m00, m11, m22)
-    k = max(range(4), key=cands.__getitem__)  # the first largest, as argmax
+    k, best = 0, tr  # the first largest of (tr, m00, m11, m22), as argmax
+    if m00 > best:
+        k, best = 1, m00
+    if m11 > best:
+        k, best = 2, m11
+    if m22 > best:
+        k = 3
     if k == 0:
         s = 2.0 * math.sqrt(1.0 + tr)
         q = (0.25 * s, (m21 - m12) / s, (m02 - m20) / s, (m10 - m01) / s)

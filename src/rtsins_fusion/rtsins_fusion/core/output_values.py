@@ -17,8 +17,11 @@ import math
 import numpy as np
 
 from rtsins_fusion.core import kernels
-from rtsins_fusion.core.frames import matrix_to_quaternion
+from rtsins_fusion.core.frames import _shepperd, matrix_to_quaternion
 from rtsins_fusion.core.tip import tilt_angle_one, tip_point_one
+
+# Shepperd's method, one source: frames' plain-float function, compiled for the kernel
+_quaternion = kernels.njit(cache=True)(_shepperd) if kernels.ENABLED else _shepperd
 
 
 def _values_numpy(
@@ -51,36 +54,12 @@ def _values_compiled(
             cov[i, j] = JP[i, 0] * S[j, 0] + JP[i, 1] * S[j, 1] + JP[i, 2] * S[j, 2] \
                 + JP[i, 3 + j]
     tip_cov = 0.5 * (cov + cov.T)
-    m00, m01, m02 = C[0, 0], C[0, 1], C[0, 2]
-    m10, m11, m12 = C[1, 0], C[1, 1], C[1, 2]
-    m20, m21, m22 = C[2, 0], C[2, 1], C[2, 2]
-    tr = m00 + m11 + m22
-    # the first largest of (tr, m00, m11, m22), as frames._shepperd
-    k, best = 0, tr
-    if m00 > best:
-        k, best = 1, m00
-    if m11 > best:
-        k, best = 2, m11
-    if m22 > best:
-        k = 3
+    w, x, y, z = _quaternion((C[0, 0], C[0, 1], C[0, 2], C[1, 0], C[1, 1], C[1, 2],
+                              C[2, 0], C[2, 1], C[2, 2]))
     q = np.empty(4)
-    if k == 0:
-        s = 2.0 * math.sqrt(1.0 + tr)
-        q[0], q[1], q[2], q[3] = 0.25 * s, (m21 - m12) / s, (m02 - m20) / s, (m10 - m01) / s
-    elif k == 1:
-        s = 2.0 * math.sqrt(1.0 + m00 - m11 - m22)
-        q[0], q[1], q[2], q[3] = (m21 - m12) / s, 0.25 * s, (m01 + m10) / s, (m02 + m20) / s
-    elif k == 2:
-        s = 2.0 * math.sqrt(1.0 + m11 - m00 - m22)
-        q[0], q[1], q[2], q[3] = (m02 - m20) / s, (m01 + m10) / s, 0.25 * s, (m12 + m21) / s
-    else:
-        s = 2.0 * math.sqrt(1.0 + m22 - m00 - m11)
-        q[0], q[1], q[2], q[3] = (m10 - m01) / s, (m02 + m20) / s, (m12 + m21) / s, 0.25 * s
-    if q[0] < 0.0:
-        for i in range(4):
-            q[i] = -q[i]
-    z = C[2, 0] * axis_b[0] + C[2, 1] * axis_b[1] + C[2, 2] * axis_b[2]
-    tilt = math.acos(min(1.0, max(-1.0, z)))
+    q[0], q[1], q[2], q[3] = w, x, y, z
+    cos_tilt = C[2, 0] * axis_b[0] + C[2, 1] * axis_b[1] + C[2, 2] * axis_b[2]
+    tilt = math.acos(min(1.0, max(-1.0, cos_tilt)))
     return tip, tip_cov, q, tilt
 
 

@@ -219,7 +219,8 @@ def inverse_small(D: np.ndarray) -> np.ndarray:
     """Inverse of an innovation VCM (m, m): closed form (adjugate) for m <= 3, else LAPACK.
 
     ``D = R + H P H^T`` is symmetric positive definite, so the adjugate over the determinant
-    is as accurate as an LU inverse at these sizes and needs no LAPACK call.
+    is as accurate as an LU inverse at these sizes and needs no LAPACK call. The formulas are
+    :func:`rtsins_fusion.core.update_kernel._inverse` (compiled where numba exists).
 
     Raises
     ------
@@ -227,24 +228,12 @@ def inverse_small(D: np.ndarray) -> np.ndarray:
         Singular or non-finite determinant.
     """
     m = D.shape[0]
-    if m == 3:
-        a, b, c, d, e, f, g, h, i = D.ravel().tolist()
-        A, B, C = e * i - f * h, f * g - d * i, d * h - e * g
-        det = a * A + b * B + c * C
-        if not (math.isfinite(det) and det != 0.0):
-            raise np.linalg.LinAlgError("singular innovation covariance")
-        s = 1.0 / det
-        return np.array([[A * s, (c * h - b * i) * s, (b * f - c * e) * s],
-                         [B * s, (a * i - c * g) * s, (c * d - a * f) * s],
-                         [C * s, (b * g - a * h) * s, (a * e - b * d) * s]])
-    if m == 2:
-        a, b, c, d = D.ravel().tolist()
-        det = a * d - b * c
-        if not (math.isfinite(det) and det != 0.0):
-            raise np.linalg.LinAlgError("singular innovation covariance")
-        s = 1.0 / det
-        return np.array([[d * s, -b * s], [-c * s, a * s]])
-    return np.linalg.inv(D)
+    if m > 3:
+        return np.linalg.inv(D)
+    out = np.empty((m, m))
+    if not update_kernel._inverse(np.ascontiguousarray(D, dtype=float), out):
+        raise np.linalg.LinAlgError("singular innovation covariance")
+    return out
 
 
 def _decide_one(
